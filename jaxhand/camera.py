@@ -1,0 +1,192 @@
+"""Pinhole camera: intrinsics, depth image -> point cloud, points -> pixels.
+
+Conventions (DESIGN.md): millimetres; camera frame x right, y down, z forward; pixel (u, v) is
+(column, row). Depth and colour are registered, so one set of intrinsics serves both.
+
+Every function exists twice with equal results: a NumPy version for the host (segmentation,
+writers) and a ``*_jax`` version for the device step (rendering, evidence). The formulas are the
+same; tests check that they agree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "Intrinsics",
+    "KINECT_V1",
+    "backproject",
+    "backproject_jax",
+    "depth_to_points",
+    "depth_to_points_jax",
+    "pixel_rays",
+    "pixel_rays_jax",
+    "project",
+    "project_jax",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of a registered depth + colour camera.
+
+    ``fx, fy`` focal lengths and ``cx, cy`` principal point, in pixels; ``width, height`` the image
+    size; ``depth_unit_mm`` how many millimetres one raw depth count is (1.0 for Kinect v1 PNGs,
+    0.2 for TUM RGB-D, 0.125 for the SR305). Hashable, so it can be a static argument of ``jit``.
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    depth_unit_mm: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
+        if not (self.fx > 0 and self.fy > 0):
+            raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        if not self.depth_unit_mm > 0:
+            raise ValueError(f"depth_unit_mm must be positive, got {self.depth_unit_mm}")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image shape as (height, width), the NumPy order."""
+        return (self.height, self.width)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Intrinsics:
+        """Build from a ``camera.json`` dictionary; unknown keys are ignored."""
+        missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy") if k not in d]
+        if missing:
+            raise ValueError(f"camera intrinsics lack {', '.join(missing)}")
+        return cls(
+            width=int(d["width"]),
+            height=int(d["height"]),
+            fx=float(d["fx"]),
+            fy=float(d["fy"]),
+            cx=float(d["cx"]),
+            cy=float(d["cy"]),
+            depth_unit_mm=float(d.get("depth_unit_mm", 1.0)),
+        )
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Intrinsics:
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not valid JSON ({e})") from e
+        try:
+            return cls.from_dict(d)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from e
+
+    def scaled(self, factor: float) -> Intrinsics:
+        """Intrinsics of the same camera with the image resized by ``factor``."""
+        return dataclasses.replace(
+            self,
+            width=round(self.width * factor),
+            height=round(self.height * factor),
+            fx=self.fx * factor,
+            fy=self.fy * factor,
+            cx=(self.cx + 0.5) * factor - 0.5,
+            cy=(self.cy + 0.5) * factor - 0.5,
+        )
+
+
+KINECT_V1 = Intrinsics(width=640, height=480, fx=525.0, fy=525.0, cx=319.5, cy=239.5)
+"""Kinect v1 / PrimeSense default (DESIGN.md), used when a recording has no camera.json."""
+
+
+# ----------------------------------------------------------------------------- NumPy (host)
+
+
+def backproject(u, v, z, intr: Intrinsics) -> np.ndarray:
+    """Pixels (u, v) at depth z (mm) -> camera-frame points (..., 3) in mm."""
+    u, v, z = np.asarray(u, float), np.asarray(v, float), np.asarray(z, float)
+    x = (u - intr.cx) * z / intr.fx
+    y = (v - intr.cy) * z / intr.fy
+    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+
+
+def project(points, intr: Intrinsics) -> np.ndarray:
+    """Camera-frame points (..., 3) in mm -> pixel coordinates (..., 2) as (u, v).
+
+    Points at or behind the camera (z <= 0) give NaN.
+    """
+    p = np.asarray(points, float)
+    z = p[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zs = np.where(z > 0, z, np.nan)
+        u = intr.fx * p[..., 0] / zs + intr.cx
+        v = intr.fy * p[..., 1] / zs + intr.cy
+    return np.stack([u, v], axis=-1)
+
+
+def depth_to_points(depth, intr: Intrinsics) -> np.ndarray:
+    """Raw depth image (H, W) -> point image (H, W, 3) in mm; pixels without data are NaN.
+
+    Raw counts are converted with ``intr.depth_unit_mm``; 0 means no measurement.
+    """
+    d = np.asarray(depth)
+    if d.shape != intr.shape:
+        raise ValueError(f"depth image is {d.shape}, intrinsics say {intr.shape}")
+    z = d.astype(np.float64) * intr.depth_unit_mm
+    z[d == 0] = np.nan
+    v, u = np.mgrid[0 : intr.height, 0 : intr.width]
+    return backproject(u, v, z, intr)
+
+
+def pixel_rays(u, v, intr: Intrinsics) -> np.ndarray:
+    """Ray directions through pixels, on the image plane z = 1 (§2.6.2): (..., 3)."""
+    return backproject(u, v, np.ones_like(np.asarray(u, float)), intr)
+
+
+# ----------------------------------------------------------------------------- JAX (device)
+
+
+def backproject_jax(u, v, z, intr: Intrinsics) -> jnp.ndarray:
+    """JAX version of :func:`backproject`."""
+    u, v, z = jnp.asarray(u), jnp.asarray(v), jnp.asarray(z)
+    x = (u - intr.cx) * z / intr.fx
+    y = (v - intr.cy) * z / intr.fy
+    return jnp.stack(jnp.broadcast_arrays(x, y, z), axis=-1)
+
+
+def project_jax(points, intr: Intrinsics) -> jnp.ndarray:
+    """JAX version of :func:`project`; NaN for z <= 0, gradient-safe elsewhere."""
+    p = jnp.asarray(points)
+    z = p[..., 2]
+    ok = z > 0
+    zs = jnp.where(ok, z, 1.0)
+    u = jnp.where(ok, intr.fx * p[..., 0] / zs + intr.cx, jnp.nan)
+    v = jnp.where(ok, intr.fy * p[..., 1] / zs + intr.cy, jnp.nan)
+    return jnp.stack([u, v], axis=-1)
+
+
+def depth_to_points_jax(depth, intr: Intrinsics) -> jnp.ndarray:
+    """JAX version of :func:`depth_to_points` (raw counts, 0 = no data -> NaN)."""
+    d = jnp.asarray(depth)
+    z = jnp.where(d > 0, d * intr.depth_unit_mm, jnp.nan)
+    v, u = jnp.mgrid[0 : intr.height, 0 : intr.width]
+    return backproject_jax(u, v, z, intr)
+
+
+def pixel_rays_jax(u, v, intr: Intrinsics) -> jnp.ndarray:
+    """JAX version of :func:`pixel_rays`."""
+    return backproject_jax(u, v, jnp.ones_like(jnp.asarray(u, dtype=float)), intr)

@@ -1,0 +1,415 @@
+"""The hand model of §2.4: 16 parts, their tree, shape, joint limits, and kinematics.
+
+Parts (DESIGN.md order, tree root first)::
+
+     0 palm
+     1 thumb_metacarpal   2 thumb_proximal      3 thumb_distal
+     4 index_proximal     5 index_intermediate  6 index_distal
+     7 middle_proximal    8 middle_intermediate 9 middle_distal
+    10 ring_proximal     11 ring_intermediate  12 ring_distal
+    13 little_proximal   14 little_intermediate 15 little_distal
+
+Each part has a 6-DoF pose: a centre and a rotation R (§2.4.1); its axis R[:, 0] points away from
+the palm and its dorsal normal is R[:, 2]. Fingers are cylinders of length L and radius ρ centred
+on the pose; a distal part's length runs from its joint to the fingertip, the last ρ of it being
+a hemispherical cap. The palm is an ellipsoid with semi-axes ``palm_axes`` truncated by the planes
+x = ±L_palm/2 of its frame: the proximal plane holds the wrist, and the distal edge the knuckles.
+
+Kinematic pose (the 24-DoF model of §2.4, redundant-model edition). The thesis's model has 19
+links: the four finger metacarpals, which carry no joint DoF of their own, are merged into the
+palm by the redundant model (§2.4.1), so the palm is one rigid part whose pose is the wrist's 6
+DoF. The thumb metacarpal stays a part. We store all three angles (f, a, t) of each of the 15
+joints, so that inverse kinematics of any 16 part poses is exact; the anatomical DoF are the mask
+``FREE_DOF``: finger MCP flexion + abduction, PIP and DIP flexion; thumb CMC flexion + abduction +
+twist (opposition needs the axial rotation of the thumb metacarpal, which the thesis's 2-DoF
+CMC cannot express), thumb MCP and IP flexion. Wrist 6 + 16 + 5 = 27 free DoF. The other angles
+are kept near zero by the joint limits, not removed.
+
+Joint keypoints (21, MediaPipe order): a joint is the midpoint of the parent's joint point (the
+parent's distal end, or the palm's attachment point for a finger's first part) and the child's
+proximal end; the two coincide for a kinematic pose. A tip is the distal end of a distal part;
+the wrist is the palm's proximal end.
+
+Handedness: the model's frames are right-handed rotations for both hands. A left hand mirrors
+the attachment points across the palm's x–z plane and negates abduction and twist inside the
+kinematics, so that an angle means the same anatomical motion on both hands: positive abduction
+is towards the thumb (radial), flexion positive towards the palm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxhand import rotations as rot
+
+# ----------------------------------------------------------------------------- topology (static)
+
+PART_NAMES: tuple[str, ...] = (
+    "palm",
+    "thumb_metacarpal", "thumb_proximal", "thumb_distal",
+    "index_proximal", "index_intermediate", "index_distal",
+    "middle_proximal", "middle_intermediate", "middle_distal",
+    "ring_proximal", "ring_intermediate", "ring_distal",
+    "little_proximal", "little_intermediate", "little_distal",
+)  # fmt: skip
+N_PARTS = 16
+FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
+FINGER_PARTS = np.arange(1, 16).reshape(5, 3)
+"""(5, 3): part index of each finger's three parts, proximal to distal."""
+PARENT = np.array([-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14])
+"""Parent part of each part; -1 for the palm (the root)."""
+DISTAL_PARTS = FINGER_PARTS[:, 2]
+JOINT_NAMES: dict[str, tuple[str, str, str]] = {
+    "thumb": ("cmc", "mcp", "ip"),
+    **{f: ("mcp", "pip", "dip") for f in FINGERS[1:]},
+}
+N_JOINTS = 15
+"""Joint j (0..14) is between part j + 1 and its parent."""
+JOINT_LABELS: tuple[str, ...] = tuple(f"{f}_{j}" for f in FINGERS for j in JOINT_NAMES[f])
+ANGLE_KINDS = ("flexion", "abduction", "twist")
+ANGLE_COLUMNS: tuple[str, ...] = tuple(f"{j}_{k}" for j in JOINT_LABELS for k in ANGLE_KINDS)
+"""The 45 angle column names of DESIGN.md, row-major over (joint, kind)."""
+
+KEYPOINT_NAMES: tuple[str, ...] = (
+    "wrist",
+    "thumb_cmc", "thumb_mcp", "thumb_ip", "thumb_tip",
+    "index_mcp", "index_pip", "index_dip", "index_tip",
+    "middle_mcp", "middle_pip", "middle_dip", "middle_tip",
+    "ring_mcp", "ring_pip", "ring_dip", "ring_tip",
+    "little_mcp", "little_pip", "little_dip", "little_tip",
+)  # fmt: skip
+N_KEYPOINTS = 21
+FINGER_KEYPOINTS = np.arange(1, 21).reshape(5, 4)
+"""(5, 4): keypoints of each finger: its three joints then its tip."""
+TIP_KEYPOINTS = FINGER_KEYPOINTS[:, 3]
+BONES = np.array(
+    [(0, int(FINGER_KEYPOINTS[k, 0])) for k in range(5)]
+    + [(int(FINGER_KEYPOINTS[k, j]), int(FINGER_KEYPOINTS[k, j + 1])) for k in range(5) for j in range(3)]
+)
+"""(20, 2) keypoint pairs: wrist→first joint of each finger, then along each finger. Bone b ≥ 5
+has the length of part b - 4."""
+
+FREE_DOF = np.zeros((N_JOINTS, 3), bool)
+FREE_DOF[0] = True  # thumb CMC: flexion, abduction, twist
+FREE_DOF[1:3, 0] = True  # thumb MCP, IP: flexion
+for _k in range(1, 5):
+    FREE_DOF[3 * _k, :2] = True  # MCP: flexion, abduction
+    FREE_DOF[3 * _k + 1 : 3 * _k + 3, 0] = True  # PIP, DIP: flexion
+del _k
+
+# ----------------------------------------------------------------------------- anthropometry
+#
+# Segment lengths: Buchholz, Armstrong & Goldstein (1992), "Anthropometric data for describing the
+# kinematics of the human hand", Ergonomics 35(3):261-273, Table 2: phalanx (joint-centre to
+# joint-centre; distal: joint to tip) lengths as fractions of hand length HL (wrist crease to the
+# middle fingertip). Hand length: about 190 mm for adult men and 175 mm for adult women (e.g.
+# Pheasant & Haslegrave, "Bodyspace", 3rd ed. 2006, hand dimensions table; Greiner 1991, US Army
+# hand anthropometry, Natick TR-92/011); we take HL = 185 mm. Breadths (finger breadth at the
+# joints ≈ 0.1 HL at the proximal phalanx, hand breadth at the metacarpals ≈ 0.45 HL, hand
+# thickness ≈ 0.16 HL) are rounded from the same tables; they set the radii below.
+
+DEFAULT_HAND_LENGTH_MM = 185.0
+_LENGTH_FRACTION = np.array([
+    0.445,                  # palm: wrist to the middle MCP, HL minus the middle finger's digits
+    0.251, 0.196, 0.158,    # thumb metacarpal, proximal, distal
+    0.265, 0.143, 0.097,    # index
+    0.277, 0.170, 0.108,    # middle
+    0.259, 0.165, 0.107,    # ring
+    0.206, 0.117, 0.093,    # little
+])  # fmt: skip
+_RADIUS_FRACTION = np.array([
+    0.0,                    # palm: unused, see palm axes
+    0.070, 0.060, 0.055,    # thumb
+    0.050, 0.045, 0.040,    # index
+    0.052, 0.046, 0.041,    # middle
+    0.048, 0.043, 0.039,    # ring
+    0.042, 0.038, 0.035,    # little
+])  # fmt: skip
+_BREADTH_FRACTION = 0.45
+_THICKNESS_FRACTION = 0.16
+# Joint points of each finger's first part on the palm, in the palm frame relative to the wrist:
+# x (along the palm, fractions of HL), y (radial, fractions of hand breadth), z (dorsal,
+# fractions of hand thickness). MCP row after the metacarpal length differences of Buchholz.
+_ATTACH_X = np.array([0.12, 0.435, 0.445, 0.415, 0.375])
+_ATTACH_Y = np.array([0.25, 0.33, 0.11, -0.11, -0.31])
+_ATTACH_Z = np.array([-0.15, 0.0, 0.0, 0.0, 0.0])
+_PALM_AXIS_X_FRACTION = 0.75  # ellipsoid semi-axis along x as a fraction of the palm length
+
+
+class HandShape(eqx.Module):
+    """Shape parameters of one subject's hand, in mm (a PyTree of arrays).
+
+    ``lengths`` (16,): palm length (wrist to the middle finger's MCP) then each phalanx;
+    ``radii`` (16,): cylinder radius of each phalanx (index 0 unused); ``palm_axes`` (3,):
+    semi-axes of the palm ellipsoid; ``attachments`` (5, 3): joint point of each finger's first
+    part in the palm frame, relative to the palm's centre; ``handedness``: "right" or "left".
+    Build one with :meth:`default`; the arrays can be traced (calibration, refinement).
+    """
+
+    lengths: jax.Array
+    radii: jax.Array
+    palm_axes: jax.Array
+    attachments: jax.Array
+    handedness: str = eqx.field(static=True, default="right")
+
+    @classmethod
+    def default(
+        cls,
+        *,
+        hand_length: float = DEFAULT_HAND_LENGTH_MM,
+        scale: float = 1.0,
+        handedness: str = "right",
+        lengths: Mapping[str, float] | None = None,
+        radii: Mapping[str, float] | None = None,
+    ) -> HandShape:
+        """Adult default proportions for a hand of ``hand_length`` × ``scale`` mm.
+
+        ``lengths`` / ``radii`` override single parts by name, in mm, after scaling, e.g.
+        ``HandShape.default(scale=1.1, lengths={"index_proximal": 47.0})``.
+        """
+        if handedness not in ("right", "left"):
+            raise ValueError(f"handedness must be 'right' or 'left', got {handedness!r}")
+        if not scale > 0 or not hand_length > 0:
+            raise ValueError("hand_length and scale must be positive")
+        hl = hand_length * scale
+        lens = _LENGTH_FRACTION * hl
+        rads = _RADIUS_FRACTION * hl
+        for table, values in ((lens, lengths), (rads, radii)):
+            for name, value in (values or {}).items():
+                if name not in PART_NAMES:
+                    raise ValueError(f"unknown part {name!r}; parts are {', '.join(PART_NAMES)}")
+                if not value > 0:
+                    raise ValueError(f"{name}: size must be positive, got {value}")
+                table[PART_NAMES.index(name)] = value
+        breadth, thickness = _BREADTH_FRACTION * hl, _THICKNESS_FRACTION * hl
+        palm_len = lens[0]
+        side = 1.0 if handedness == "right" else -1.0
+        attach = np.stack(
+            [_ATTACH_X * hl * (palm_len / (_LENGTH_FRACTION[0] * hl)) - palm_len / 2,
+             side * _ATTACH_Y * breadth,
+             _ATTACH_Z * thickness],
+            axis=-1,
+        )  # fmt: skip
+        axes = np.array([_PALM_AXIS_X_FRACTION * palm_len, breadth / 2, thickness / 2])
+        return cls(
+            lengths=jnp.asarray(lens, jnp.float32),
+            radii=jnp.asarray(rads, jnp.float32),
+            palm_axes=jnp.asarray(axes, jnp.float32),
+            attachments=jnp.asarray(attach, jnp.float32),
+            handedness=handedness,
+        )
+
+    @property
+    def side(self) -> float:
+        """+1 for a right hand, -1 for a left hand (the sign of abduction and twist)."""
+        return 1.0 if self.handedness == "right" else -1.0
+
+    def scaled(self, factor) -> HandShape:
+        """The same proportions, every size multiplied by ``factor``."""
+        return dataclasses.replace(
+            self,
+            lengths=self.lengths * factor,
+            radii=self.radii * factor,
+            palm_axes=self.palm_axes * factor,
+            attachments=self.attachments * factor,
+        )
+
+    def bone_lengths(self) -> jax.Array:
+        """(20,) lengths of the keypoint bones ``BONES`` implied by this shape, in mm."""
+        wrist = jnp.array([-1.0, 0.0, 0.0]) * self.lengths[0] / 2
+        palm_bones = jnp.linalg.norm(self.attachments - wrist, axis=-1)
+        return jnp.concatenate([palm_bones, self.lengths[1:]])
+
+
+# ----------------------------------------------------------------------------- joint limits
+
+
+def _deg(x):
+    return np.deg2rad(np.asarray(x, float))
+
+
+class JointLimits(eqx.Module):
+    """Valid kinematic angle ranges per joint (§2.6.7), radians: ``lo``, ``hi`` of shape (15, 3).
+
+    Column order (flexion, abduction, twist); rows in joint order (``JOINT_LABELS``). The
+    defaults are anatomical ranges for the free hand (Lee & Kunii 1995; Lin, Wu & Huang 2000,
+    "Modeling the constraints of human hand motion"; Cobos et al. 2008) widened, as the thesis
+    and Hamer et al. 2009 do, for a hand that holds an object: a little hyperextension and
+    lateral play at every joint, a small twist allowance where the anatomy has none.
+    """
+
+    lo: jax.Array
+    hi: jax.Array
+
+    @classmethod
+    def default(cls) -> JointLimits:
+        # (flexion lo, hi), (abduction lo, hi), (twist lo, hi) in degrees
+        thumb = [
+            ((-30, 70), (-20, 90), (-110, 20)),  # CMC: abduction is radial spread from the palm
+            ((-30, 90), (-20, 20), (-20, 20)),   # MCP
+            ((-30, 100), (-15, 15), (-15, 15)),  # IP
+        ]  # fmt: skip
+        finger = [
+            ((-45, 100), (-35, 35), (-15, 15)),  # MCP
+            ((-15, 125), (-10, 10), (-10, 10)),  # PIP
+            ((-25, 100), (-10, 10), (-10, 10)),  # DIP
+        ]  # fmt: skip
+        table = np.array(thumb + finger * 4, float)  # (15, 3, 2)
+        return cls(lo=jnp.asarray(_deg(table[..., 0]), jnp.float32),
+                   hi=jnp.asarray(_deg(table[..., 1]), jnp.float32))  # fmt: skip
+
+    def distance(self, angles) -> jax.Array:
+        """d_R(angle) of §2.6.7: how far each angle (…, 15, 3) lies outside its range (≥ 0)."""
+        return jnp.maximum(self.lo - angles, 0.0) + jnp.maximum(angles - self.hi, 0.0)
+
+    def contains(self, angles) -> jax.Array:
+        return jnp.all((angles >= self.lo) & (angles <= self.hi), axis=(-1, -2))
+
+
+# ----------------------------------------------------------------------------- poses
+
+
+class PartPoses(eqx.Module):
+    """Poses of the 16 parts in the camera frame: ``centre`` (…, 16, 3) mm, ``rotation``
+    (…, 16, 3, 3). This is the redundant model's state (96 DoF, §2.4.1)."""
+
+    centre: jax.Array
+    rotation: jax.Array
+
+    @property
+    def axis(self) -> jax.Array:
+        return self.rotation[..., :, 0]
+
+    @property
+    def normal(self) -> jax.Array:
+        return self.rotation[..., :, 2]
+
+    def euler(self) -> jax.Array:
+        """(…, 16, 3) Euler angles (θ, φ, r) of each part."""
+        return jnp.stack(rot.matrix_to_euler(self.rotation), axis=-1)
+
+    @classmethod
+    def from_euler(cls, centre, euler) -> PartPoses:
+        euler = jnp.asarray(euler)
+        return cls(jnp.asarray(centre), rot.euler_to_matrix(euler[..., 0], euler[..., 1], euler[..., 2]))
+
+
+class KinematicPose(eqx.Module):
+    """Kinematic hand pose: ``wrist`` (3,) position of the wrist keypoint (the palm's proximal
+    end) in mm, ``palm_rotation`` (3, 3) the palm's orientation, ``angles`` (15, 3) (f, a, t) of
+    each joint in radians, rows in ``JOINT_LABELS`` order (anatomical signs, see module doc)."""
+
+    wrist: jax.Array
+    palm_rotation: jax.Array
+    angles: jax.Array
+
+    @classmethod
+    def rest(cls, wrist=(0.0, 0.0, 600.0), palm_rotation=None) -> KinematicPose:
+        """A flat open hand (all angles zero, the thumb spread 40° and turned 60° to face the
+        fingers) at ``wrist``, by default pointing up the image with the palm to the camera."""
+        if palm_rotation is None:
+            # axis towards -y (up the image), dorsal normal towards +z (away from the camera)
+            palm_rotation = jnp.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+        angles = jnp.zeros((N_JOINTS, 3)).at[0].set(jnp.deg2rad(jnp.array([10.0, 40.0, -60.0])))
+        return cls(jnp.asarray(wrist, jnp.float32), jnp.asarray(palm_rotation, jnp.float32), angles)
+
+
+def _side_signs(shape: HandShape) -> jax.Array:
+    return jnp.array([1.0, shape.side, shape.side])
+
+
+def palm_point(palm: PartPoses | tuple, local) -> jax.Array:
+    """World position of points given in the palm frame relative to its centre."""
+    c, R = (palm.centre, palm.rotation) if isinstance(palm, PartPoses) else palm
+    return c + jnp.einsum("...ij,...kj->...ki", R, jnp.atleast_2d(local))
+
+
+def forward(pose: KinematicPose, shape: HandShape) -> PartPoses:
+    """Forward kinematics: kinematic pose -> the 16 part poses (camera frame, mm).
+
+    Each child's rotation is R_parent · R(f, a, t) (§2.6.6) and its proximal end sits on the
+    parent's joint point; the chains are run level by level, the five fingers batched.
+    """
+    angles = pose.angles * _side_signs(shape)
+    K = rot.joint_to_matrix(angles[:, 0], angles[:, 1], angles[:, 2]).reshape(5, 3, 3, 3)
+    Rp = pose.palm_rotation
+    half = shape.lengths[0] / 2
+    cp = pose.wrist + Rp[:, 0] * half
+    L = shape.lengths[FINGER_PARTS]  # (5, 3)
+    joint = cp + shape.attachments @ Rp.T  # (5, 3): joint points on the palm
+    R = jnp.broadcast_to(Rp, (5, 3, 3))
+    centres, rots = [], []
+    for level in range(3):
+        R = R @ K[:, level]
+        axis = R[:, :, 0]
+        centres.append(joint + axis * (L[:, level, None] / 2))
+        rots.append(R)
+        joint = joint + axis * L[:, level, None]
+    centre = jnp.concatenate([cp[None], jnp.stack(centres, axis=1).reshape(15, 3)])
+    rotation = jnp.concatenate([Rp[None], jnp.stack(rots, axis=1).reshape(15, 3, 3)])
+    return PartPoses(centre, rotation)
+
+
+def endpoints(parts: PartPoses, shape: HandShape) -> tuple[jax.Array, jax.Array]:
+    """Proximal and distal end points (…, 16, 3) of each part's axis, mm."""
+    half = (shape.lengths / 2)[:, None]
+    return parts.centre - parts.axis * half, parts.centre + parts.axis * half
+
+
+def joint_points(parts: PartPoses, shape: HandShape) -> jax.Array:
+    """(…, 5, 3, 2, 3): for each finger and level, the parent's joint point and the child's
+    proximal end — the two points a joint connects (ψ_prox, §2.6.5, measures their distance)."""
+    prox, dist = endpoints(parts, shape)
+    palm = (parts.centre[..., 0, :], parts.rotation[..., 0, :, :])
+    attach = palm_point(palm, shape.attachments)  # (…, 5, 3)
+    parent_end = jnp.concatenate([attach[..., None, :], dist[..., FINGER_PARTS[:, :2], :]], axis=-2)
+    child_end = prox[..., FINGER_PARTS, :]
+    return jnp.stack([parent_end, child_end], axis=-2)
+
+
+def keypoints(parts: PartPoses, shape: HandShape) -> jax.Array:
+    """The 21 keypoints (…, 21, 3) in mm, MediaPipe order, from 16 part poses (module doc)."""
+    prox, dist = endpoints(parts, shape)
+    wrist = prox[..., 0, :]
+    joints = jnp.mean(joint_points(parts, shape), axis=-2)  # (…, 5, 3, 3)
+    tips = dist[..., DISTAL_PARTS, :]  # (…, 5, 3)
+    fingers = jnp.concatenate([joints, tips[..., None, :]], axis=-2)  # (…, 5, 4, 3)
+    lead = fingers.shape[:-3]
+    return jnp.concatenate([wrist[..., None, :], fingers.reshape(*lead, 20, 3)], axis=-2)
+
+
+def joint_angles(parts: PartPoses, shape: HandShape) -> tuple[jax.Array, jax.Array]:
+    """Kinematic angles (…, 15, 3) of every joint and their validity (…, 15) (§2.6.6)."""
+    R = parts.rotation
+    f, a, t, valid = rot.joint_angles(R[..., PARENT[1:], :, :], R[..., 1:, :, :])
+    return jnp.stack([f, a, t], axis=-1) * _side_signs(shape), valid
+
+
+def inverse(parts: PartPoses, shape: HandShape) -> tuple[KinematicPose, jax.Array]:
+    """Inverse kinematics: 16 part poses -> (kinematic pose, validity (15,) of each joint).
+
+    Wrist and palm orientation come from the palm; each joint's angles from the child's
+    rotation in its parent's frame. Exact for poses made by :func:`forward`; for the redundant
+    model's independent parts it is the kinematic reading of the rotations (positions ignored).
+    """
+    prox, _ = endpoints(parts, shape)
+    angles, valid = joint_angles(parts, shape)
+    return KinematicPose(prox[..., 0, :], parts.rotation[..., 0, :, :], angles), valid
+
+
+def forward_keypoints(pose: KinematicPose, shape: HandShape) -> jax.Array:
+    """Keypoints (21, 3) of a kinematic pose."""
+    return keypoints(forward(pose, shape), shape)
+
+
+def angle_table(angles) -> dict[str, np.ndarray]:
+    """(…, 15, 3) angles -> {column name: values}, in the DESIGN.md column order."""
+    a = np.asarray(angles)
+    flat = a.reshape(*a.shape[:-2], N_JOINTS * 3)
+    return {name: flat[..., i] for i, name in enumerate(ANGLE_COLUMNS)}
