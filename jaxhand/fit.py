@@ -13,7 +13,8 @@ Levenberg–Marquardt; residuals (all in units of the keypoint noise):
 * joint-limit excess d_R(angle) / ``sigma_limit`` (§2.6.7's distance, as a soft penalty).
 
 Three starts of the thumb metacarpal's frame (its CMC twist is seen only through the thumb's
-bending plane) are solved in one vmapped call and the lowest cost wins. Compiled once per configuration.
+bending plane) are solved in one vmapped call and the lowest cost wins. Compiled once per
+configuration.
 """
 
 from __future__ import annotations
@@ -64,10 +65,10 @@ def _exp_so3(w):
 
 def initial_pose(kp, shape: H.HandShape, thumb_normal=None) -> H.KinematicPose:
     """Closed-form starting pose from keypoints (21, 3): the palm frame from wrist and MCP row,
-    each part's axis along its bone with the parent's flexion axis carried over (twist 0), angles read
-    off by inverse kinematics and restricted to the free DoF. ``thumb_normal`` (3,), if given, is
-    the thumb metacarpal's dorsal direction (it sets the CMC twist). Needs the wrist and the index,
-    middle and little MCPs finite."""
+    each part's axis along its bone with the parent's flexion axis carried over (twist 0), angles
+    read off by inverse kinematics and restricted to the free DoF. ``thumb_normal`` (3,), if
+    given, is the thumb metacarpal's dorsal direction (it sets the CMC twist). Needs the wrist and
+    the index, middle and little MCPs finite."""
     kp = jnp.asarray(kp, jnp.float32)
     x = kp[9] - kp[0]
     radial = (kp[5] - kp[17]) * shape.side
@@ -138,7 +139,10 @@ def _residuals(params, args, cfg: _Config):
     r_lim = limits.distance(pose.angles).ravel() / cfg.sigma_limit
     res = [r_kp.ravel(), r_lim]
     if cfg.fit_shape:
-        res += [params["log_len"] / cfg.sigma_length, params["attach"].ravel() / cfg.sigma_attach_mm]
+        res += [
+            params["log_len"] / cfg.sigma_length,
+            params["attach"].ravel() / cfg.sigma_attach_mm,
+        ]
     return jnp.concatenate(res)
 
 

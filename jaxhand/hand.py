@@ -90,7 +90,11 @@ FINGER_KEYPOINTS = np.arange(1, 21).reshape(5, 4)
 TIP_KEYPOINTS = FINGER_KEYPOINTS[:, 3]
 BONES = np.array(
     [(0, int(FINGER_KEYPOINTS[k, 0])) for k in range(5)]
-    + [(int(FINGER_KEYPOINTS[k, j]), int(FINGER_KEYPOINTS[k, j + 1])) for k in range(5) for j in range(3)]
+    + [
+        (int(FINGER_KEYPOINTS[k, j]), int(FINGER_KEYPOINTS[k, j + 1]))
+        for k in range(5)
+        for j in range(3)
+    ]
 )
 """(20, 2) keypoint pairs: wrist→first joint of each finger, then along each finger. Bone b ≥ 5
 has the length of part b - 4."""
@@ -251,7 +255,7 @@ class JointLimits(eqx.Module):
     def default(cls) -> JointLimits:
         # (flexion lo, hi), (abduction lo, hi), (twist lo, hi) in degrees
         thumb = [
-            ((-30, 70), (-20, 90), (-110, 20)),  # CMC: abduction is radial spread from the palm
+            ((-30, 70), (-20, 80), (-110, 20)),  # CMC: abduction is radial spread from the palm
             ((-30, 90), (-20, 20), (-20, 20)),   # MCP
             ((-30, 100), (-15, 15), (-15, 15)),  # IP
         ]  # fmt: skip
@@ -297,7 +301,9 @@ class PartPoses(eqx.Module):
     @classmethod
     def from_euler(cls, centre, euler) -> PartPoses:
         euler = jnp.asarray(euler)
-        return cls(jnp.asarray(centre), rot.euler_to_matrix(euler[..., 0], euler[..., 1], euler[..., 2]))
+        return cls(
+            jnp.asarray(centre), rot.euler_to_matrix(euler[..., 0], euler[..., 1], euler[..., 2])
+        )
 
 
 class KinematicPose(eqx.Module):
