@@ -57,7 +57,9 @@ class HandObservation(eqx.Module):
 
 def _nearest_map(valid: np.ndarray) -> np.ndarray:
     """(S, S, 2) int32 (row, col) of the nearest valid pixel, by OpenCV's labelled distance
-    transform (exact Euclidean for DIST_MASK_PRECISE). All zeros when nothing is valid."""
+    transform. With labels OpenCV runs a 5×5 chamfer mask, so the pixel found is the true
+    nearest within 5 px of the data and at most about one pixel farther beyond (tested against
+    brute force). All zeros when nothing is valid."""
     S0, S1 = valid.shape
     if not valid.any():
         return np.zeros((S0, S1, 2), np.int32)
