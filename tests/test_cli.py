@@ -1,0 +1,31 @@
+"""The command line: subcommands run as a user would call them."""
+
+import subprocess
+import sys
+
+import numpy as np
+
+from jaxhand.camera import KINECT_V1
+from jaxhand.cli import main
+from jaxhand.io import write_recording
+
+
+def test_info_prints_summary(tmp_path, capsys):
+    frames = [np.full((480, 640), 900.0 + i, np.float32) for i in range(3)]
+    write_recording(tmp_path / "rec", frames, KINECT_V1)
+    assert main(["info", str(tmp_path / "rec")]) == 0
+    out = capsys.readouterr().out
+    assert "3" in out and "native" in out
+
+
+def test_bad_path_is_a_clear_error(tmp_path, capsys):
+    assert main(["info", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err
+    assert "nothing" in err and "error" in err
+
+
+def test_entry_point_help():
+    out = subprocess.run(
+        [sys.executable, "-m", "jaxhand.cli", "--help"], capture_output=True, text=True, check=True
+    ).stdout
+    assert "info" in out
