@@ -2,6 +2,9 @@
 
 import csv
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,11 +88,19 @@ def test_elbow_flexion():
 
 
 def test_resume_after_a_hard_stop(tmp_path):
-    """No close() at all (a killed process): the files on disk are enough to resume."""
+    """A process killed mid-run (no close, no flush at exit): the files suffice to resume."""
     _run(tmp_path / "a", range(6))
-    w = ResultWriter(tmp_path / "b", 6, quality_columns=Q, run={"config": {"n": 8}})
-    for i in range(3):
-        w.write(i, 10 + i, i / 30, **_frame(i))
-    del w  # never closed
+    script = f"""
+import os, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from test_results import ResultWriter, Q, _frame
+w = ResultWriter({str(tmp_path / "b")!r}, 6, quality_columns=Q, run={{"config": {{"n": 8}}}})
+for i in range(3):
+    w.write(i, 10 + i, i / 30, **_frame(i))
+os._exit(1)
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert proc.returncode == 1, proc.stderr
+    assert not (tmp_path / "b" / "parts.npz").exists()
     _run(tmp_path / "b", range(6), resume=True)
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
