@@ -1,0 +1,298 @@
+"""The host segmentation of one frame: Algorithm 3 steps 1–7, ending in a HandObservation.
+
+Steps: point cloud → table plane removed (:mod:`.plane`) → skin region holding the hand point
+(:mod:`.skin`, :mod:`.region`) → depth segmentation by circular patches → point normals
+(:mod:`.normals`) → two-cylinder arm fit (:mod:`.arm`) → hand pixels distal of the wrist
+(:mod:`.hand_points`) → :func:`jaxhand.observation.make_observation`. Frames without colour,
+or a :class:`Segmenter` without a skin model, run depth-only: no skin step, plane removal,
+depth connectivity and the arm fit do the work. Bad input (an empty frame, no region, no arm)
+gives a result whose observation has ``ok`` False and whose ``flags`` say why; ``segment``
+never raises inside the tracking loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterable
+
+import numpy as np
+
+from jaxhand.camera import Intrinsics
+from jaxhand.observation import DEFAULT_CROP_SIZE, HandObservation, make_observation
+from jaxhand.segment.arm import ArmFit, ArmModel, fit_arm
+from jaxhand.segment.hand_points import (
+    hand_pixels,
+    nearest_region_point,
+    palm_from_keypoints,
+    region_points,
+)
+from jaxhand.segment.normals import point_normals
+from jaxhand.segment.plane import Plane, remove_plane
+from jaxhand.segment.region import connected_region, nearest_pixel, propagate_patches
+from jaxhand.segment.skin import SkinModel, SkinTrainer, chrominance, patch_pixels
+
+__all__ = ["SegmentConfig", "SegmentResult", "Segmenter"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentConfig:
+    """Parameters of the host segmentation; lengths in mm (converted to pixels per frame)."""
+
+    # plane (§2.2.1)
+    remove_plane: bool = True
+    plane_threshold_mm: float = 10.0
+    plane_min_area_mm2: float = 5.0e4
+    plane_iterations: int = 256
+    # skin (§2.2.1, eq. 2.1): squared Mahalanobis threshold (9.21 = 99 % of the model)
+    skin_threshold: float = 9.21
+    skin_patch_mm: float = 20.0
+    # depth segmentation (§2.2.2)
+    patch_radius_mm: float = 60.0
+    patch_tau_mm: float | None = None
+    min_arc_mm: float = 8.0
+    max_path_mm: float = 750.0
+    max_patches: int = 200
+    branching: bool = True
+    seed_search_mm: float = 80.0
+    seed_depth_gate_mm: float = 120.0
+    # normals (§2.3.1)
+    normal_k: int = 5
+    normal_gate_mm: float = 200.0
+    fit_points: int = 3000
+    # arm (§2.3.2)
+    arm: ArmModel = ArmModel()
+    ransac_batch: int = 256
+    ransac_batches: int = 4
+    # hand points (step 7)
+    max_hand_mm: float = 230.0
+    crop_size: int = DEFAULT_CROP_SIZE
+    min_hand_points: int = 20
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SegmentResult:
+    """One frame's segmentation. Masks are (H, W) bool; ``images`` holds the intermediate
+    images for pictures (``plane``, ``skin_density``, ``skin``, ``skin_region``, ``region``,
+    ``hand``); ``timings_ms`` the time of each step; ``flags`` what went wrong or was skipped
+    (``empty``, ``depth_only``, ``no_plane``, ``no_hand_point``, ``no_skin``, ``no_region``,
+    ``no_arm``, ``few_hand_points``, ``error``)."""
+
+    hand_mask: np.ndarray
+    region_mask: np.ndarray
+    arm: ArmFit
+    hand_point: np.ndarray
+    next_hand_point: np.ndarray
+    observation: HandObservation
+    flags: tuple[str, ...]
+    images: dict
+    timings_ms: dict
+    plane: Plane | None = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.observation.ok)
+
+
+class Segmenter:
+    """Runs Algorithm 3 steps 1–7 on :class:`jaxhand.io.Frame` s (module doc).
+
+    ``skin`` None means depth-only. The segmenter remembers the last table plane (a RANSAC
+    candidate for the next frame) and the last fitted palm centre, used as the hand point when
+    the caller gives none (the hand-point rule of :mod:`.hand_points`).
+    """
+
+    def __init__(
+        self,
+        intrinsics: Intrinsics,
+        *,
+        config: SegmentConfig | None = None,
+        skin: SkinModel | None = None,
+        init_keypoints=None,
+        seed: int = 0,
+    ) -> None:
+        self.intrinsics = intrinsics
+        self.config = SegmentConfig() if config is None else config
+        self.skin = skin
+        self.rng = np.random.default_rng(seed)
+        self.plane: Plane | None = None
+        self.last_hand_point: np.ndarray | None = (
+            None if init_keypoints is None else palm_from_keypoints(init_keypoints)
+        )
+
+    # ------------------------------------------------------------------ skin training (§2.8)
+
+    def train_skin(self, frames: Iterable, hand_points=None) -> SkinModel:
+        """Train the skin model from patches around the hand point in many frames (§2.2.1).
+
+        Each frame is first segmented depth-only; the patch is the pixels within
+        ``skin_patch_mm`` of the hand point that are hand pixels. ``hand_points`` (one per
+        frame, or None) overrides the rule. Sets and returns :attr:`skin`.
+        """
+        saved_skin, saved_hp = self.skin, self.last_hand_point
+        self.skin = None
+        trainer = SkinTrainer()
+        hps = None if hand_points is None else list(hand_points)
+        for i, frame in enumerate(frames):
+            if frame.color is None:
+                continue
+            hp = None if hps is None else hps[i]
+            res = self.segment(frame, hand_point=hp)
+            if not res.ok:
+                continue
+            patch = patch_pixels(
+                frame.depth_mm, res.hand_point, self.intrinsics, radius_mm=self.config.skin_patch_mm
+            )
+            trainer.add(frame.color, patch & res.hand_mask)
+        self.last_hand_point = saved_hp
+        self.skin = saved_skin
+        self.skin = trainer.model()
+        return self.skin
+
+    # ------------------------------------------------------------------ one frame
+
+    def segment(self, frame, *, hand_point=None) -> SegmentResult:
+        """Segment one frame (``frame.depth_mm``, ``frame.color``); never raises."""
+        try:
+            return self._segment(frame, hand_point)
+        except Exception as e:  # the tracking loop must go on: report, flag, continue
+            return self._failed(("error",), hand_point, error=f"{type(e).__name__}: {e}")
+
+    def _failed(self, flags, hand_point, *, error=None, images=None, timings=None, plane=None):
+        H, W = self.intrinsics.shape
+        hp = np.full(3, np.nan) if hand_point is None else np.asarray(hand_point, float)
+        obs = make_observation(
+            np.zeros((H, W), np.float32), np.zeros((H, W), bool), hp, self.intrinsics,
+            crop_size=self.config.crop_size,
+        )  # fmt: skip
+        z = np.zeros((H, W), bool)
+        return SegmentResult(
+            hand_mask=z, region_mask=z, arm=ArmFit.failed(0), hand_point=hp,
+            next_hand_point=hp, observation=obs, flags=tuple(flags), images=images or {},
+            timings_ms=timings or {}, plane=plane, error=error,
+        )  # fmt: skip
+
+    def _segment(self, frame, hand_point) -> SegmentResult:
+        cfg, intr = self.config, self.intrinsics
+        t = {}
+        t0 = time.perf_counter()
+
+        def lap(name):
+            nonlocal t0
+            t1 = time.perf_counter()
+            t[name] = 1000 * (t1 - t0)
+            t0 = t1
+
+        depth = np.asarray(frame.depth_mm, np.float32)
+        if depth.shape != intr.shape:
+            raise ValueError(f"frame is {depth.shape}, intrinsics are {intr.shape}")
+        flags: list[str] = []
+        if hand_point is None:
+            hand_point = self.last_hand_point
+        if not getattr(frame, "ok", True) or not (depth > 0).any():
+            return self._failed(("empty",), hand_point)
+        images: dict = {}
+        # step 2: table plane
+        plane = None
+        if cfg.remove_plane:
+            pf = remove_plane(
+                depth, intr, threshold_mm=cfg.plane_threshold_mm,
+                min_area_mm2=cfg.plane_min_area_mm2, iterations=cfg.plane_iterations,
+                rng=self.rng, previous=self.plane,
+            )  # fmt: skip
+            plane = self.plane = pf.plane
+            if plane is None:
+                flags.append("no_plane")
+            depth = np.where(pf.mask, 0.0, depth).astype(np.float32)
+            images["plane"] = pf.mask
+        lap("plane")
+        valid = depth > 0
+        # step 3: skin
+        color = getattr(frame, "color", None)
+        skin_on = self.skin is not None and color is not None
+        if skin_on:
+            m2 = self.skin.mahalanobis2(chrominance(color))
+            skin = (m2 < cfg.skin_threshold) & valid
+            images["skin_density"] = np.exp(-0.5 * m2).astype(np.float32)
+            images["skin"] = skin
+            candidate = skin
+        else:
+            flags.append("depth_only")
+            candidate = valid
+        lap("skin")
+        # hand point and seed pixel
+        hp = None if hand_point is None else np.asarray(hand_point, float)
+        if hp is None or not np.all(np.isfinite(hp)) or hp[2] <= 0:
+            hp = nearest_region_point(depth, candidate, intr)
+            if hp is None:
+                return self._failed(flags + ["no_hand_point"], hand_point, images=images,
+                                    timings=t, plane=plane)  # fmt: skip
+        seed = self._seed(depth, candidate, hp)
+        if seed is None:
+            return self._failed(flags + (["no_skin"] if skin_on else ["no_region"]), hp,
+                                images=images, timings=t, plane=plane)  # fmt: skip
+        if skin_on:
+            candidate = connected_region(candidate, seed)
+            images["skin_region"] = candidate
+        lap("seed")
+        # step 4: depth segmentation
+        prop = propagate_patches(
+            depth, candidate, seed, intr, radius_mm=cfg.patch_radius_mm, tau_mm=cfg.patch_tau_mm,
+            min_arc_mm=cfg.min_arc_mm, max_path_mm=cfg.max_path_mm,
+            max_patches=cfg.max_patches, branching=cfg.branching,
+        )  # fmt: skip
+        region = prop.mask
+        images["region"] = region
+        lap("region")
+        if not region.any():
+            return self._failed(flags + ["no_region"], hp, images=images, timings=t, plane=plane)
+        # steps 5-6: normals on a random subset of the region, arm fit
+        seg_depth = np.where(region, depth, 0.0).astype(np.float32)
+        rows, cols, pts = region_points(depth, region, intr)
+        if len(rows) > cfg.fit_points:
+            take = self.rng.choice(len(rows), cfg.fit_points, replace=False)
+            rows, cols, pts = rows[take], cols[take], pts[take]
+        normals, nok = point_normals(
+            seg_depth, rows, cols, intr, k=cfg.normal_k, gate_mm=cfg.normal_gate_mm
+        )
+        lap("normals")
+        arm = fit_arm(
+            pts[nok], normals[nok], hp, model=cfg.arm, batch=cfg.ransac_batch,
+            max_batches=cfg.ransac_batches, rng=self.rng,
+        )  # fmt: skip
+        lap("arm")
+        # step 7: hand pixels
+        if arm.ok:
+            hand = hand_pixels(depth, region, intr, wrist=arm.wrist, lower_dir=arm.lower_dir,
+                               max_hand_mm=cfg.max_hand_mm)  # fmt: skip
+            next_hp = arm.wrist + cfg.arm.palm_offset_mm * arm.lower_dir
+        else:
+            flags.append("no_arm")
+            hand = hand_pixels(depth, region, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
+            next_hp = hp
+        images["hand"] = hand
+        n_hand = int(hand.sum())
+        if n_hand < cfg.min_hand_points:
+            flags.append("few_hand_points")
+        obs = make_observation(
+            depth, hand, hp, intr, arm=arm.points if arm.ok else None,
+            crop_size=cfg.crop_size, min_points=cfg.min_hand_points,
+        )  # fmt: skip
+        lap("observation")
+        self.last_hand_point = next_hp
+        return SegmentResult(
+            hand_mask=hand, region_mask=region, arm=arm, hand_point=hp, next_hand_point=next_hp,
+            observation=obs, flags=tuple(flags), images=images, timings_ms=t, plane=plane,
+        )  # fmt: skip
+
+    def _seed(self, depth, candidate, hp):
+        """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is
+        within ``seed_depth_gate_mm`` of it, searched within ``seed_search_mm``; or None."""
+        intr, cfg = self.intrinsics, self.config
+        u = intr.fx * hp[0] / hp[2] + intr.cx
+        v = intr.fy * hp[1] / hp[2] + intr.cy
+        if not (np.isfinite(u) and np.isfinite(v)):
+            return None
+        near = candidate & (np.abs(depth - hp[2]) < cfg.seed_depth_gate_mm)
+        return nearest_pixel(near, (v, u), cfg.seed_search_mm * intr.fx / hp[2])
