@@ -126,7 +126,8 @@ def _hypotheses(Xs, Ns, h, m: ArmModel, max_perp: float, min_sep: float):
     upper = np.where(l1_lower[:, None], d2, sp * d1)
     # straight arm: along l1 towards h
     vs = np.where(np.sum(d1 * (h - xi), -1) >= 0, 1.0, -1.0)[:, None] * d1
-    e_str = h - (m.lower_length_mm + m.palm_offset_mm) * vs
+    h_on = xi + np.sum((h - xi) * vs, -1, keepdims=True) * vs  # h projected onto l1
+    e_str = h_on - (m.lower_length_mm + m.palm_offset_mm) * vs
     elbow = np.where(straight[:, None], e_str, e_bent)
     lower = np.where(straight[:, None], vs, lower)
     upper = np.where(straight[:, None], -vs, upper)
@@ -181,6 +182,7 @@ def fit_arm(
     min_sep_mm: float = 30.0,
     wrist_window_mm: tuple[float, float, float] = (-10.0, 90.0, 50.0),
     min_points: int = 50,
+    min_share: float = 0.15,
     rng: np.random.Generator | None = None,
 ) -> ArmFit:
     """Fit the two-cylinder arm to points (N, 3) mm with normals (N, 3) (§2.3.2).
@@ -190,8 +192,8 @@ def fit_arm(
     unless the hand point lies between lo and hi mm past its wrist along the lower arm and
     within ``lateral`` mm of the lower arm's axis (the palm centre is ``palm_offset_mm`` past
     the wrist), so that the hand itself is not taken for the forearm. Returns
-    :meth:`ArmFit.failed` (``ok`` False) with fewer than
-    ``min_points`` points or no acceptable hypothesis.
+    :meth:`ArmFit.failed` (``ok`` False) with fewer than ``min_points`` points, no acceptable
+    hypothesis, or fewer than ``min_points`` lower-arm inliers or ``min_share`` inliers.
     """
     X = np.asarray(points, np.float64)
     Nn = np.asarray(normals, np.float64)
@@ -233,6 +235,8 @@ def fit_arm(
         inl_l, inl_u = new[4:]
     inl_l, inl_u = _inliers(XL_all, XU_all, keep, e, vl, vu, model)
     share = float((inl_l | inl_u).sum()) / max(1, int(keep.sum()))
+    if inl_l.sum() < min_points or share < min_share:
+        return ArmFit.failed(N)
     return ArmFit(
         shoulder=e + model.upper_length_mm * vu,
         elbow=e,
