@@ -1,0 +1,408 @@
+"""Evaluation against ground truth: the measured form of the thesis's grades (§3.1, DESIGN.md).
+
+* keypoint error: Euclidean distance (mm) of each of the 21 keypoints; mean, per keypoint,
+  per finger;
+* frame grades: GOOD when every keypoint is within 20 mm; BAD when any fingertip is more than
+  40 mm off or sits on the wrong finger (the predicted tip is nearer another finger's true tip
+  than its own); OK otherwise. A frame whose prediction has a NaN keypoint is FAILED, a frame
+  the result does not reach is MISSING; both count in the shares, nothing is dropped;
+* angle error: absolute difference of the kinematic angles (f, a, t), wrapped to [0, π];
+* outlier share (Fig. 3.1): the share of the frame's hand points farther than 5 mm from the
+  surface of the tracker's model (``hand.PartPoses`` + ``HandShape``: finite cylinders, the
+  distal parts' hemispherical tips, the palm's truncated ellipsoid), by analytic distances.
+
+Result folders (``jaxhand evaluate RESULT REC``): ``keypoints.npy`` (T, 21, 3) mm, row i = the
+recording's i-th frame, NaN rows for failed frames, fewer rows = missing frames; optionally
+``angles.csv`` (frame + ``hand.ANGLE_COLUMNS``, radians) and ``parts.npz`` (``centre``
+(T, 16, 3), ``rotation`` (T, 16, 3, 3), optional ``lengths``, ``radii``, ``palm_axes``,
+``attachments`` of the shape) for the outlier share.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from jaxhand import hand as H
+
+__all__ = [
+    "GRADES",
+    "GOOD_MM",
+    "BAD_MM",
+    "OUTLIER_MM",
+    "keypoint_errors",
+    "wrong_finger",
+    "grade_frames",
+    "grade_shares",
+    "angle_errors",
+    "model_distance",
+    "outlier_share",
+    "summarize",
+    "read_angles_csv",
+    "evaluate_dirs",
+    "format_report",
+]
+
+GOOD_MM = 20.0
+BAD_MM = 40.0
+OUTLIER_MM = 5.0
+GRADES = ("GOOD", "OK", "BAD", "FAILED", "MISSING")
+FINGER_NAMES = H.FINGERS
+
+
+def _check_kp(a, name: str) -> np.ndarray:
+    a = np.asarray(a, float)
+    if a.ndim != 3 or a.shape[1:] != (21, 3):
+        raise ValueError(f"{name}: keypoints must be (T, 21, 3), got {a.shape}")
+    return a
+
+
+def _pad(pred: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Predictions padded with NaN to n frames, and the mask of frames the result has."""
+    if len(pred) > n:
+        raise ValueError(f"result has {len(pred)} frames, the ground truth only {n}")
+    present = np.arange(n) < len(pred)
+    out = np.full((n,) + pred.shape[1:], np.nan)
+    out[: len(pred)] = pred
+    return out, present
+
+
+def keypoint_errors(pred, gt) -> np.ndarray:
+    """(T, 21) distance (mm) of each predicted keypoint to the truth; NaN where either is."""
+    pred, gt = _check_kp(pred, "pred"), _check_kp(gt, "gt")
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred {pred.shape} and gt {gt.shape} differ")
+    return np.linalg.norm(pred - gt, axis=-1)
+
+
+def wrong_finger(pred, gt) -> np.ndarray:
+    """(T, 5) True where predicted tip k is nearer another finger's true tip than its own."""
+    pt = np.asarray(pred, float)[:, H.TIP_KEYPOINTS]
+    gtt = np.asarray(gt, float)[:, H.TIP_KEYPOINTS]
+    d = np.linalg.norm(pt[:, :, None, :] - gtt[:, None, :, :], axis=-1)  # (T, pred k, true j)
+    own = np.diagonal(d, axis1=1, axis2=2)
+    other = np.where(np.eye(5, dtype=bool), np.inf, np.nan_to_num(d, nan=np.inf))
+    return np.isfinite(own) & (other.min(axis=2) < own)
+
+
+def grade_frames(pred, gt, *, present=None, good_mm=GOOD_MM, bad_mm=BAD_MM) -> np.ndarray:
+    """(T,) grades (``GRADES``) of each frame. ``present`` (T,) False marks frames the result
+    lacks (MISSING); a NaN predicted keypoint where the truth is known makes a frame FAILED.
+    Keypoints whose truth is NaN are left out of the criteria."""
+    pred, gt = _check_kp(pred, "pred"), _check_kp(gt, "gt")
+    T = len(gt)
+    present = np.ones(T, bool) if present is None else np.asarray(present, bool)
+    known = np.all(np.isfinite(gt), axis=-1)  # (T, 21)
+    nan_pred = ~np.all(np.isfinite(pred), axis=-1) & known
+    err = keypoint_errors(pred, gt)
+    err_k = np.where(known, err, 0.0)
+    tip_err = err_k[:, H.TIP_KEYPOINTS]
+    bad = np.any(tip_err > bad_mm, axis=1) | np.any(wrong_finger(pred, gt), axis=1)
+    good = np.all(err_k <= good_mm, axis=1)
+    grades = np.where(bad, "BAD", np.where(good, "GOOD", "OK")).astype(object)
+    grades[np.any(nan_pred, axis=1)] = "FAILED"
+    grades[~present] = "MISSING"
+    return grades
+
+
+def grade_shares(grades) -> dict[str, float]:
+    """Share of frames of each grade (they sum to 1 over all graded frames)."""
+    g = np.asarray(grades, object)
+    n = max(len(g), 1)
+    return {k: float(np.sum(g == k)) / n for k in GRADES}
+
+
+def angle_errors(pred, gt) -> np.ndarray:
+    """|pred - gt| of kinematic angles (…, 15, 3), wrapped to [0, π] (radians)."""
+    d = np.asarray(pred, float) - np.asarray(gt, float)
+    return np.abs((d + np.pi) % (2 * np.pi) - np.pi)
+
+
+# ----------------------------------------------------------------------------- model distance
+
+
+def _ellipse_root(y: np.ndarray, e: np.ndarray, iters: int = 80) -> np.ndarray:
+    """Nearest points on the ellipse/ellipsoid Σ (x_i / e_i)² = 1 to points y (N, d) with
+    y ≥ 0: x_i = e_i² y_i / (t + e_i²) for the root t of Σ (e_i y_i / (t + e_i²))² = 1, found
+    by bisection on (-min e², max e · |y|] where the function is decreasing (Eberly 2013,
+    "Distance from a point to an ellipse, an ellipsoid, or a hyperellipsoid")."""
+    y = np.maximum(y, 1e-9)
+    e2 = e**2
+    lo = np.full(len(y), -e2.min() + 1e-12 * e2.min())
+    hi = np.full(len(y), float(e.max())) * np.linalg.norm(y, axis=1) + 1e-9
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        f = np.sum((e * y / (mid[:, None] + e2)) ** 2, axis=1) - 1.0
+        lo = np.where(f > 0, mid, lo)
+        hi = np.where(f > 0, hi, mid)
+    t = 0.5 * (lo + hi)
+    return e2 * y / (t[:, None] + e2)
+
+
+def _truncated_ellipsoid_sdf(q: np.ndarray, axes: np.ndarray, half: float) -> np.ndarray:
+    """Signed distance (N,) of local points q (N, 3) to the ellipsoid with semi-axes ``axes``
+    cut by the planes x = ±``half`` (negative inside; exact inside and outside)."""
+    a, b, c = (float(v) for v in axes)
+    y = np.abs(q)
+    x_e = _ellipse_root(y, np.array([a, b, c]))
+    d_ell = np.linalg.norm(y - x_e, axis=1)
+    in_ell = np.sum((q / axes) ** 2, axis=1) < 1.0
+    if half >= a:  # the planes do not cut
+        return np.where(in_ell, -d_ell, d_ell)
+    in_slab = y[:, 0] <= half
+    inside = in_ell & in_slab
+    k = math.sqrt(1.0 - (half / a) ** 2)
+    eb, ec = b * k, c * k
+    yz = y[:, 1:]
+    in_disc = np.sum((yz / [eb, ec]) ** 2, axis=1) <= 1.0
+    d2 = np.linalg.norm(yz - _ellipse_root(yz, np.array([eb, ec])), axis=1)
+    dx = np.abs(y[:, 0] - half)  # to the nearer plane (|x| to +half by symmetry)
+    d_cap = np.where(in_disc, dx, np.hypot(dx, d2))
+    d_out = np.where(~in_ell & (x_e[:, 0] <= half), d_ell, d_cap)
+    d_in = np.minimum(d_ell, half - y[:, 0])
+    return np.where(inside, -d_in, d_out)
+
+
+def _cylinder_sdf(q: np.ndarray, half: float, rho: float) -> np.ndarray:
+    """Signed distance to the finite cylinder |x| ≤ half, y² + z² ≤ ρ² (flat ends)."""
+    dx = np.abs(q[:, 0]) - half
+    dr = np.hypot(q[:, 1], q[:, 2]) - rho
+    return np.minimum(np.maximum(dx, dr), 0.0) + np.hypot(np.maximum(dx, 0), np.maximum(dr, 0))
+
+
+def _tip_sdf(q: np.ndarray, half: float, rho: float) -> np.ndarray:
+    """Signed distance to a distal part: a cylinder from x = -half to x = half - ρ, closed by
+    a hemisphere of radius ρ reaching x = half."""
+    s0 = -half
+    s1 = max(half - rho, s0)
+    r = np.hypot(q[:, 1], q[:, 2])
+    cap = np.hypot(q[:, 0] - s1, r) - rho
+    dx = s0 - q[:, 0]
+    dr = r - rho
+    cyl = np.minimum(np.maximum(dx, dr), 0.0) + np.hypot(np.maximum(dx, 0), np.maximum(dr, 0))
+    return np.where(q[:, 0] > s1, cap, cyl)
+
+
+def model_distance(points, parts: H.PartPoses, shape: H.HandShape) -> np.ndarray:
+    """(N,) signed distance (mm) of camera-frame points (N, 3) to the tracker's hand model:
+    min over the 16 parts of each part's exact signed distance (negative inside)."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    c = np.asarray(parts.centre, float)
+    R = np.asarray(parts.rotation, float)
+    L = np.asarray(shape.lengths, float)
+    rho = np.asarray(shape.radii, float)
+    best = np.full(len(p), np.inf)
+    for i in range(H.N_PARTS):
+        q = (p - c[i]) @ R[i]  # local coordinates R^T (p - c)
+        if i == 0:
+            d = _truncated_ellipsoid_sdf(q, np.asarray(shape.palm_axes, float), L[0] / 2)
+        elif i in H.DISTAL_PARTS:
+            d = _tip_sdf(q, L[i] / 2, rho[i])
+        else:
+            d = _cylinder_sdf(q, L[i] / 2, rho[i])
+        best = np.minimum(best, d)
+    return best
+
+
+def outlier_share(points, parts: H.PartPoses, shape: H.HandShape, threshold_mm=OUTLIER_MM):
+    """Share of hand points (N, 3) farther than ``threshold_mm`` from the model surface
+    (Fig. 3.1); NaN when there are no points."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) == 0:
+        return float("nan")
+    return float(np.mean(np.abs(model_distance(p, parts, shape)) > threshold_mm))
+
+
+# ----------------------------------------------------------------------------- summaries
+
+
+def _nanmean(x) -> float | None:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else None
+
+
+def summarize(
+    pred,
+    gt,
+    *,
+    pred_angles=None,
+    gt_angles=None,
+    outliers=None,
+    good_mm: float = GOOD_MM,
+    bad_mm: float = BAD_MM,
+) -> dict:
+    """All figures as a JSON-ready dict. ``pred`` may have fewer frames than ``gt`` (the rest
+    count as MISSING); ``pred_angles``/``gt_angles`` (T, 15, 3) rad, NaN for no value;
+    ``outliers`` (T,) per-frame outlier shares (NaN for frames without a model or points)."""
+    gt = _check_kp(gt, "gt")
+    pred, present = _pad(_check_kp(pred, "pred"), len(gt))
+    grades = grade_frames(pred, gt, present=present, good_mm=good_mm, bad_mm=bad_mm)
+    err = keypoint_errors(pred, gt)
+    scored = np.isin(grades, ["GOOD", "OK", "BAD"])
+    e = np.where(scored[:, None], err, np.nan)
+    per_kp = {n: _nanmean(e[:, k]) for k, n in enumerate(H.KEYPOINT_NAMES)}
+    per_finger = {f: _nanmean(e[:, H.FINGER_KEYPOINTS[k]]) for k, f in enumerate(FINGER_NAMES)}
+    fin = np.isfinite(e)
+    n_fin = fin.sum(axis=1)
+    frame_mean = np.where(
+        n_fin > 0, np.where(fin, e, 0.0).sum(axis=1) / np.maximum(n_fin, 1), np.nan
+    )
+    counts = {k: int(np.sum(grades == k)) for k in GRADES}
+    out = {
+        "frames": len(gt),
+        "frames_in_result": int(present.sum()),
+        "thresholds_mm": {"good": good_mm, "bad": bad_mm},
+        "counts": counts,
+        "shares": grade_shares(grades),
+        "keypoint_error_mm": {
+            "mean": _nanmean(e),
+            "median": float(np.nanmedian(e)) if np.isfinite(e).any() else None,
+            "per_keypoint": per_kp,
+            "per_finger": per_finger,
+        },
+        "nan_keypoints": int(np.sum(~np.isfinite(pred).all(-1) & present[:, None])),
+        "per_frame": {
+            "grade": [str(g) for g in grades],
+            "mean_error_mm": [None if not np.isfinite(x) else float(x) for x in frame_mean],
+        },
+    }
+    if pred_angles is not None and gt_angles is not None:
+        ga = np.asarray(gt_angles, float)
+        pa, _ = _pad(np.asarray(pred_angles, float), len(ga))
+        ae = angle_errors(pa, ga)
+        free = np.broadcast_to(H.FREE_DOF, ae.shape)
+        out["angle_error_deg"] = {
+            "mean_free": _nanmean(np.degrees(ae[free])),
+            "mean_all": _nanmean(np.degrees(ae)),
+            "per_joint": {
+                j: {k: _nanmean(np.degrees(ae[:, i, c])) for c, k in enumerate(H.ANGLE_KINDS)}
+                for i, j in enumerate(H.JOINT_LABELS)
+            },
+            "frames_with_angles": int(np.sum(np.isfinite(pa).all(axis=(1, 2)))),
+        }
+    if outliers is not None:
+        o = np.asarray(outliers, float)
+        out["outlier_share"] = {
+            "threshold_mm": OUTLIER_MM,
+            "mean": _nanmean(o),
+            "per_frame": [None if not np.isfinite(x) else float(x) for x in o],
+        }
+    return out
+
+
+def read_angles_csv(path, frames) -> np.ndarray:
+    """(T, 15, 3) angles from a CSV with ``frame`` + ``ANGLE_COLUMNS``; rows are matched to
+    ``frames`` (the recording's frame numbers, in order); absent frames are NaN."""
+    frames = list(frames)
+    pos = {f: i for i, f in enumerate(frames)}
+    out = np.full((len(frames), H.N_JOINTS * 3), np.nan)
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        cols = reader.fieldnames or []
+        missing = [c for c in ("frame", *H.ANGLE_COLUMNS) if c not in cols]
+        if missing:
+            raise ValueError(f"{path}: lacks columns {', '.join(missing[:5])}")
+        for row in reader:
+            i = pos.get(int(float(row["frame"])))
+            if i is not None:
+                out[i] = [float(row[c]) if row[c] not in ("", "nan") else np.nan
+                          for c in H.ANGLE_COLUMNS]  # fmt: skip
+    return out.reshape(len(frames), H.N_JOINTS, 3)
+
+
+def _load_parts(path: Path, n: int):
+    z = np.load(path)
+    centre, rotation = z["centre"], z["rotation"]
+    if centre.shape[1:] != (16, 3) or rotation.shape[1:] != (16, 3, 3):
+        raise ValueError(f"{path}: centre must be (T, 16, 3) and rotation (T, 16, 3, 3)")
+    default = H.HandShape.default()
+    shape = H.HandShape(
+        lengths=z["lengths"] if "lengths" in z else default.lengths,
+        radii=z["radii"] if "radii" in z else default.radii,
+        palm_axes=z["palm_axes"] if "palm_axes" in z else default.palm_axes,
+        attachments=z["attachments"] if "attachments" in z else default.attachments,
+    )
+    return centre[:n], rotation[:n], shape
+
+
+def evaluate_dirs(result_dir, rec_dir, *, out=None) -> dict:
+    """Score RESULT_DIR against REC_DIR's ground truth; write ``evaluation.json`` (or ``out``)."""
+    import cv2
+
+    from jaxhand.camera import depth_to_points
+    from jaxhand.io import open_recording
+
+    result_dir, rec_dir = Path(result_dir), Path(rec_dir)
+    kp_path = result_dir / "keypoints.npy"
+    if not kp_path.exists():
+        raise FileNotFoundError(f"{kp_path}: no result keypoints")
+    rec = open_recording(rec_dir)
+    gt = rec.groundtruth_keypoints()
+    if gt is None:
+        raise ValueError(f"{rec_dir}: no groundtruth/keypoints.npy")
+    pred = np.load(kp_path)
+    frames = rec.indices
+    pred_angles = gt_angles = outliers = None
+    ga_path = rec_dir / "groundtruth" / "angles.npy"
+    if (result_dir / "angles.csv").exists() and ga_path.exists():
+        gt_angles = np.load(ga_path)
+        pred_angles = read_angles_csv(result_dir / "angles.csv", frames[: len(gt_angles)])
+    parts_path = result_dir / "parts.npz"
+    mask_dir = rec_dir / "groundtruth" / "hand_mask"
+    if parts_path.exists() and mask_dir.exists():
+        centre, rotation, shape = _load_parts(parts_path, len(gt))
+        outliers = np.full(len(gt), np.nan)
+        for i in range(min(len(centre), len(gt))):
+            if not (np.isfinite(centre[i]).all() and np.isfinite(rotation[i]).all()):
+                continue
+            mpath = mask_dir / f"{frames[i]:06d}.png"
+            if not mpath.exists():
+                continue
+            mask = cv2.imread(str(mpath), cv2.IMREAD_GRAYSCALE) > 0
+            pts = depth_to_points(rec[i].depth_mm, rec.intrinsics)[mask]
+            outliers[i] = outlier_share(pts, H.PartPoses(centre[i], rotation[i]), shape)
+    report = summarize(pred, gt, pred_angles=pred_angles, gt_angles=gt_angles, outliers=outliers)
+    report["result"] = str(result_dir)
+    report["recording"] = str(rec_dir)
+    out = result_dir / "evaluation.json" if out is None else Path(out)
+    out.write_text(json.dumps(report, indent=1) + "\n")
+    report["written_to"] = str(out)
+    return report
+
+
+def _fmt(x, spec=".1f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def format_report(report: dict) -> str:
+    """A plain-text table of a :func:`summarize` report."""
+    ke = report["keypoint_error_mm"]
+    sh, ct = report["shares"], report["counts"]
+    lines = [
+        f"frames: {report['frames']} in the ground truth, {report['frames_in_result']} in "
+        f"the result, {report['nan_keypoints']} NaN keypoints",
+        f"keypoint error: mean {_fmt(ke['mean'])} mm, median {_fmt(ke['median'])} mm",
+        "",
+        "grade      frames  share",
+    ]
+    lines += [f"{g:<9} {ct[g]:7d}  {sh[g]:5.2f}" for g in GRADES]
+    lines += ["", "finger    error (mm)"]
+    lines += [f"{f:<9} {_fmt(v):>10}" for f, v in ke["per_finger"].items()]
+    lines += ["", "keypoint      error (mm)"]
+    lines += [f"{k:<13} {_fmt(v):>10}" for k, v in ke["per_keypoint"].items()]
+    if "angle_error_deg" in report:
+        a = report["angle_error_deg"]
+        lines += ["", f"angle error: {_fmt(a['mean_free'])} deg over the free DoF, "
+                      f"{_fmt(a['mean_all'])} deg over all 45"]  # fmt: skip
+    if "outlier_share" in report:
+        lines += ["", f"outlier share (> 5 mm from the model): mean "
+                      f"{_fmt(report['outlier_share']['mean'], '.3f')}"]  # fmt: skip
+    if "written_to" in report:
+        lines += ["", f"written to {report['written_to']}"]
+    return "\n".join(lines)
