@@ -28,8 +28,12 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     from jaxhand.synth import make_recording
 
     t0 = time.perf_counter()
-    out = make_recording(args.motion, args.out, frames=args.frames, seed=args.seed,
-                         hand_scale=args.hand_scale, overwrite=args.overwrite)  # fmt: skip
+    try:
+        out = make_recording(args.motion, args.out, frames=args.frames, seed=args.seed,
+                             hand_scale=args.hand_scale, overwrite=args.overwrite)  # fmt: skip
+    except FileExistsError as e:
+        print(f"jaxhand synth: error: {e}", file=sys.stderr)
+        return 2
     n = len(list((out / "depth").glob("*.png")))
     dt = time.perf_counter() - t0
     print(
@@ -90,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, ValueError) as e:
+    except (OSError, ValueError) as e:  # bad input: a clear message, no traceback
         print(f"jaxhand {args.command}: error: {e}", file=sys.stderr)
         return 2
 
