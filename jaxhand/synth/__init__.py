@@ -73,8 +73,8 @@ def make_scene(
     tone = float(rng.uniform(0.0, 1.0))
     skin = _SKIN_LIGHT * (1 - tone) + _SKIN_DARK * tone
     skin = skin * rng.uniform(0.95, 1.05, 3)
-    # the table: a light wood whose chrominance lies in the skin range (§2.2.1)
-    table = np.array([0.56, 0.34, 0.21]) * rng.uniform(0.93, 1.07, 3)
+    # the table: a wood whose colour lies in the subject's skin range (the problem of §2.2.1)
+    table = skin * rng.uniform(0.78, 0.9) * rng.uniform(0.95, 1.05, 3)
     shirts = np.array([[0.08, 0.14, 0.35], [0.25, 0.25, 0.27], [0.07, 0.22, 0.10],
                        [0.30, 0.05, 0.06], [0.45, 0.42, 0.38]])  # fmt: skip
     shirt = shirts[int(rng.integers(len(shirts)))]

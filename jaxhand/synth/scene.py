@@ -308,7 +308,7 @@ def backdrop(scene: Scene) -> Backdrop:
     )
     arm = _arm_mesh(scene.left_shoulder, o_elbow, o_end, o_end_r, Labels.SLEEVE, Labels.OTHER_ARM)
     surf = concat_surfaces(_camera_mesh(om, cam), _camera_mesh(arm, cam))
-    sd, sn, sl = splat(dataclasses.replace(surf, normals=surf.normals @ cam.R.T), intr)
+    sd, sn, sl = splat(surf, intr)  # sampled in the camera frame
     nearer = sd < depth
     depth = np.where(nearer, sd, depth)
     normal = np.where(nearer[..., None], sn, normal)
@@ -343,7 +343,7 @@ def render(
     if ball_w is not None and np.all(np.isfinite(ball_w)):
         meshes.append(_ball_mesh(ball_w, scene.ball_radius_mm))
     surf = concat_surfaces(*[_camera_mesh(m, cam) for m in meshes])
-    sd, sn, sl = splat(dataclasses.replace(surf, normals=surf.normals @ cam.R.T), intr)
+    sd, sn, sl = splat(surf, intr)  # sampled in the camera frame
     nearer = sd < still.depth
     depth = np.where(nearer, sd, still.depth)
     normal = np.where(nearer[..., None], sn, still.normal)

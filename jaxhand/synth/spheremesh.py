@@ -46,11 +46,22 @@ class SphereMesh:
 
 @dataclasses.dataclass(frozen=True)
 class Surface:
-    """Surface samples: ``points`` (M, 3) mm, outward unit ``normals`` (M, 3), ``labels`` (M,)."""
+    """Surface samples: ``points`` (M, 3) mm, outward unit ``normals`` (M, 3), ``labels`` (M,)
+    and ``radius`` (M,) the local radius of curvature across the silhouette (inf if flat)."""
 
     points: np.ndarray
     normals: np.ndarray
     labels: np.ndarray
+    radius: np.ndarray
+
+    def rotated(self, R: np.ndarray) -> Surface:
+        """The normals rotated by R (points unchanged)."""
+        return dataclasses.replace(self, normals=self.normals @ np.asarray(R).T)
+
+
+def _empty() -> Surface:
+    z = np.zeros((0, 3))
+    return Surface(z, z, np.zeros(0, int), np.zeros(0))
 
 
 def concat_surfaces(*surfaces: Surface) -> Surface:
@@ -58,6 +69,7 @@ def concat_surfaces(*surfaces: Surface) -> Surface:
         np.concatenate([s.points for s in surfaces]),
         np.concatenate([s.normals for s in surfaces]),
         np.concatenate([s.labels for s in surfaces]),
+        np.concatenate([s.radius for s in surfaces]),
     )
 
 
@@ -80,14 +92,15 @@ def _basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _spheres(c, r, labels, spacing) -> Surface:
     counts = np.maximum(np.ceil(4 * np.pi * r**2 / spacing**2).astype(int), 12)
-    pts, nrm, lab = [], [], []
+    pts, nrm, lab, rad = [], [], [], []
     for n in np.unique(counts):  # one lattice per sample count, spheres batched
         sel = counts == n
         d = _fibonacci_sphere(int(n))
         pts.append((c[sel, None, :] + r[sel, None, None] * d).reshape(-1, 3))
         nrm.append(np.broadcast_to(d, (int(sel.sum()), int(n), 3)).reshape(-1, 3))
         lab.append(np.repeat(labels[sel], n))
-    return Surface(np.concatenate(pts), np.concatenate(nrm), np.concatenate(lab))
+        rad.append(np.repeat(r[sel], n))
+    return Surface(*(np.concatenate(x) for x in (pts, nrm, lab, rad)))
 
 
 def _cones(a, ra, b, rb, labels, spacing) -> Surface:
@@ -97,15 +110,14 @@ def _cones(a, ra, b, rb, labels, spacing) -> Surface:
     keep = d > np.abs(ra - rb) + 1e-6  # one sphere inside the other: no cone
     a, ra, b, rb, ab, d, labels = (x[keep] for x in (a, ra, b, rb, ab, d, labels))
     if len(d) == 0:
-        z = np.zeros((0, 3))
-        return Surface(z, z, np.zeros(0, int))
+        return _empty()
     u = ab / d[:, None]
     sin_b = (ra - rb) / d
     cos_b = np.sqrt(1 - sin_b**2)
     e1, e2 = _basis(u)
     n_phi = np.maximum(np.ceil(2 * np.pi * np.maximum(ra, rb) / spacing).astype(int), 8)
     n_s = np.maximum(np.ceil(d * cos_b / spacing).astype(int) + 1, 2)
-    pts, nrm, lab = [], [], []
+    pts, nrm, lab, rad = [], [], [], []
     for i in range(len(d)):
         phi = np.arange(n_phi[i]) * (2 * np.pi / n_phi[i])
         s = (np.arange(n_s[i]) + 0.5) / n_s[i]
@@ -117,7 +129,8 @@ def _cones(a, ra, b, rb, labels, spacing) -> Surface:
         pts.append(p.reshape(-1, 3))
         nrm.append(np.repeat(n, n_s[i], axis=0))
         lab.append(np.full(p.shape[0] * p.shape[1], labels[i]))
-    return Surface(np.concatenate(pts), np.concatenate(nrm), np.concatenate(lab))
+        rad.append(np.tile((1 - s) * ra[i] + s * rb[i], n_phi[i]))
+    return Surface(*(np.concatenate(x) for x in (pts, nrm, lab, rad)))
 
 
 def tangent_planes(c: np.ndarray, r: np.ndarray) -> np.ndarray | None:
@@ -158,9 +171,9 @@ def _triangles(c3, r3, labels, spacing) -> Surface:
             nrm.append(np.broadcast_to(n, p.shape))
             lab.append(np.full(len(p), labels[i]))
     if not pts:
-        z = np.zeros((0, 3))
-        return Surface(z, z, np.zeros(0, int))
-    return Surface(np.concatenate(pts), np.concatenate(nrm), np.concatenate(lab))
+        return _empty()
+    pts, nrm, lab = np.concatenate(pts), np.concatenate(nrm), np.concatenate(lab)
+    return Surface(pts, nrm, lab, np.full(len(pts), np.inf))
 
 
 def sample_surface(mesh: SphereMesh, spacing: float) -> Surface:
@@ -184,33 +197,48 @@ def splat(surface: Surface, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, n
     """Z-buffer the samples (camera frame) into the image: depth (H, W) mm (inf where no
     sample), normal (H, W, 3) and label (H, W) (-1 where none) of the nearest sample.
 
-    The depth is the kept sample's tangent plane met by the pixel-centre ray (clamped to
-    ±3 mm of the sample), so flat and curved surfaces get their depth at the pixel centre.
+    A sample counts for its pixel only if its local surface covers the pixel centre: a
+    surface of curvature radius ρ whose normal makes angle θ with the view ray ends ρ(1 - sin θ)
+    (× f/z px) beyond the sample, along the normal's image direction — so silhouettes are not
+    dilated by the splat. The depth is the kept sample's tangent plane met by the pixel-centre
+    ray (clamped to ±3 mm of the sample).
     """
     H, W = intr.shape
     depth = np.full(H * W, np.inf)
     normal = np.zeros((H * W, 3))
     label = np.full(H * W, -1, int)
-    p = surface.points
+    p, nrm = surface.points, surface.normals
     z = p[:, 2]
-    front = z > 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.rint(intr.fx * p[:, 0] / z + intr.cx)
-        v = np.rint(intr.fy * p[:, 1] / z + intr.cy)
-    ok = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        uf = intr.fx * p[:, 0] / z + intr.cx
+        vf = intr.fy * p[:, 1] / z + intr.cy
+    u, v = np.rint(uf), np.rint(vf)
+    ok = (z > 1.0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    # coverage of the pixel centre by the sample's local surface
+    ray = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1)
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    cos_t = np.clip(-np.sum(nrm * ray, axis=1), -1.0, 1.0)
+    ok &= cos_t > -0.05  # back faces never win anyway; this drops them early
+    n_img = nrm[:, :2] - cos_t[:, None] * -ray[:, :2]  # normal's part across the ray
+    n_len = np.linalg.norm(n_img, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = ((u - uf) * n_img[:, 0] + (v - vf) * n_img[:, 1]) / np.maximum(n_len, 1e-9)
+        sin_t = np.sqrt(np.maximum(1.0 - cos_t**2, 0.0))
+        margin = surface.radius * (1.0 - sin_t) * intr.fx / z
+    ok &= (out <= margin) | (n_len < 1e-6)
     idx = np.nonzero(ok)[0]
     pix = v[idx].astype(np.int64) * W + u[idx].astype(np.int64)
     zi = z[idx]
     np.minimum.at(depth, pix, zi)
     win = zi <= depth[pix]
     wpix, widx = pix[win], idx[win]
-    normal[wpix] = surface.normals[widx]
+    normal[wpix] = nrm[widx]
     label[wpix] = surface.labels[widx]
     # depth at the pixel centre from the winner's tangent plane n·x = n·p
-    ray = np.stack([(wpix % W - intr.cx) / intr.fx, (wpix // W - intr.cy) / intr.fy,
-                    np.ones(len(wpix))], axis=-1)  # fmt: skip
-    n = surface.normals[widx]
-    nr = np.sum(n * ray, axis=-1)
+    rc = np.stack([(wpix % W - intr.cx) / intr.fx, (wpix // W - intr.cy) / intr.fy,
+                   np.ones(len(wpix))], axis=-1)  # fmt: skip
+    n = nrm[widx]
+    nr = np.sum(n * rc, axis=-1)
     npnt = np.sum(n * p[widx], axis=-1)
     zs = p[widx, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
