@@ -218,3 +218,39 @@ def test_evaluate_dirs_and_cli(tmp_path, capsys):
     assert rep["angle_error_deg"]["mean_all"] == pytest.approx(np.degrees(0.05), rel=1e-5)
     assert rep["angle_error_deg"]["frames_with_angles"] == 2
     assert main(["evaluate", str(tmp_path / "nothing"), str(rec)]) == 2
+
+
+def test_evaluate_dirs_outlier_share_from_the_hand_mask(tmp_path):
+    import cv2
+
+    from jaxhand.camera import depth_to_points
+
+    parts, shape = _rest_model()
+    gt = np.stack([np.asarray(H.keypoints(parts, shape), np.float32)] * 2)
+    depth = np.full(SMALL.shape, 800.0)
+    depth[:, 16:] = 790.0
+    rec = tmp_path / "rec"
+    with RecordingWriter(rec, SMALL) as w:
+        for _ in range(2):
+            w.write(depth)
+        w.write_groundtruth("keypoints", gt)
+    (rec / "groundtruth" / "hand_mask").mkdir(parents=True)
+    mask = np.zeros(SMALL.shape, np.uint8)
+    mask[8:16, 10:22] = 255
+    for i in range(2):
+        cv2.imwrite(str(rec / "groundtruth" / "hand_mask" / f"{i:06d}.png"), mask)
+    res = tmp_path / "res"
+    res.mkdir()
+    np.save(res / "keypoints.npy", gt)
+    centre = np.stack([np.asarray(parts.centre)] * 2)
+    rotation = np.stack([np.asarray(parts.rotation)] * 2)
+    centre[1, 3] = np.nan  # frame 1: no model
+    np.savez(res / "parts.npz", centre=centre, rotation=rotation)
+    rep = ev.evaluate_dirs(res, rec)
+    pts = depth_to_points(depth, SMALL)[mask > 0]
+    expect = ev.outlier_share(pts, parts, shape)
+    assert 0.0 < expect < 1.0  # the plane at 790/800 mm cuts the model (its face at 800 mm)
+    assert rep["outlier_share"]["per_frame"] == [pytest.approx(expect), None]
+    assert json.loads((res / "evaluation.json").read_text())["outlier_share"]["mean"] == (
+        pytest.approx(expect)
+    )
