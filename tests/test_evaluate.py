@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from jaxhand import evaluate as ev
 from jaxhand import hand as H
@@ -254,3 +256,32 @@ def test_evaluate_dirs_outlier_share_from_the_hand_mask(tmp_path):
     assert json.loads((res / "evaluation.json").read_text())["outlier_share"]["mean"] == (
         pytest.approx(expect)
     )
+
+
+finite = st.floats(-200.0, 200.0, allow_nan=False)
+
+
+@settings(max_examples=25, deadline=None)
+@given(t=st.tuples(finite, finite, finite), o=st.tuples(finite, finite, finite))
+def test_errors_follow_offsets_and_ignore_translations(t, o):
+    gt = truth(2)
+    pred = gt + np.asarray(o)
+    err = ev.keypoint_errors(pred, gt)
+    np.testing.assert_allclose(err, np.linalg.norm(o), atol=1e-9)
+    moved = ev.keypoint_errors(pred + np.asarray(t), gt + np.asarray(t))
+    np.testing.assert_allclose(moved, err, atol=1e-6)
+    g = ev.grade_frames(pred, gt)
+    assert list(g) == list(ev.grade_frames(pred + np.asarray(t), gt + np.asarray(t)))
+    if np.linalg.norm(o) <= ev.GOOD_MM:
+        assert set(g) == {"GOOD"}
+
+
+def test_truncated_ellipsoid_degenerate_points():
+    axes = np.array([60.0, 40.0, 14.0])
+    # the centre (on every symmetry plane) and points on the axes
+    q = np.array([[0.0, 0.0, 0.0], [30.0, 0.0, 0.0], [0.0, 0.0, 20.0], [50.0, 0.0, 0.0]])
+    d = ev._truncated_ellipsoid_sdf(q, axes, 45.0)
+    th = np.linspace(0, 2 * np.pi, 200001)
+    ref = np.min(np.hypot(60.0 * np.cos(th) - 30.0, 14.0 * np.sin(th)))  # in the x-z section
+    np.testing.assert_allclose(d[:3], [-14.0, -ref, 6.0], atol=1e-4)
+    assert d[3] == pytest.approx(5.0)  # beyond the cut plane x = 45, inside the full ellipsoid
