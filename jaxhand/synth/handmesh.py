@@ -82,14 +82,17 @@ _FOREARM_RADIUS_MM = 26.0  # forearm just proximal of the wrist
 _FOREARM_NODE_MM = 38.0  # that forearm sphere lies this far up the forearm from the wrist
 
 NEUTRAL_ANGLES_DEG = np.array([
-    [15.0, 40.0, -65.0], [10.0, 0.0, 0.0], [8.0, 0.0, 0.0],    # thumb CMC (f, a, t), MCP, IP
+    [-20.0, 45.0, -60.0], [10.0, 0.0, 0.0], [8.0, 0.0, 0.0],   # thumb CMC (f, a, t), MCP, IP
     [6.0, 7.0, 0.0], [8.0, 0.0, 0.0], [4.0, 0.0, 0.0],         # index MCP, PIP, DIP
     [6.0, 0.0, 0.0], [8.0, 0.0, 0.0], [4.0, 0.0, 0.0],         # middle
     [6.0, -6.0, 0.0], [8.0, 0.0, 0.0], [4.0, 0.0, 0.0],        # ring
     [8.0, -13.0, 0.0], [10.0, 0.0, 0.0], [5.0, 0.0, 0.0],      # little
 ])  # fmt: skip
 """A relaxed open hand (deg), rows in ``hand.JOINT_LABELS`` order: the rest splay of the
-fingers relative to the palm frame and the thumb turned to face the fingers."""
+fingers relative to the palm frame, and the thumb metacarpal pointing distally, radially and
+a little palmar (direction ≈ (0.67, 0.63, -0.40) in the palm frame), pronated to face the
+fingers. (Rx(t) Rz(a) Ry(f) twists first, so the thumb's palmar swing comes from t and its
+radial spread from a with f < 0.)"""
 
 # labels: part indices of jaxhand.hand (0 palm, 1..15 finger parts) and the forearm
 FOREARM_LABEL = 16

@@ -88,22 +88,22 @@ def _fingers(fn, value) -> dict:
     return {f"{f}_{fn}": value for f in ("index", "middle", "ring", "little")}
 
 
-SPREAD = _delta(thumb_cmc=(-8, 30, 8), thumb_mcp=(-8, 0, 0), index_mcp=(-4, 14, 0),
+SPREAD = _delta(thumb_cmc=(-10, 15, 0), thumb_mcp=(-8, 0, 0), index_mcp=(-4, 14, 0),
                 middle_mcp=(-4, 3, 0), ring_mcp=(-4, -11, 0), little_mcp=(-4, -21, 0))  # fmt: skip
-CLOSED = _delta(thumb_cmc=(0, -18, 5), index_mcp=(0, -6, 0), ring_mcp=(0, 5, 0),
+CLOSED = _delta(thumb_cmc=(10, -15, 0), index_mcp=(0, -6, 0), ring_mcp=(0, 5, 0),
                 little_mcp=(0, 11, 0))  # fmt: skip
-FIST = _delta(thumb_cmc=(25, -12, -10), thumb_mcp=(40, 0, 0), thumb_ip=(45, 0, 0),
+FIST = _delta(thumb_cmc=(30, -10, -5), thumb_mcp=(40, 0, 0), thumb_ip=(45, 0, 0),
               **_fingers("mcp", (78, 0, 0)), **_fingers("pip", (95, 0, 0)),
               **_fingers("dip", (55, 0, 0)))  # fmt: skip
-GRASP = _delta(thumb_cmc=(22, 8, -12), thumb_mcp=(22, 0, 0), thumb_ip=(25, 0, 0),
+GRASP = _delta(thumb_cmc=(25, 5, -12), thumb_mcp=(22, 0, 0), thumb_ip=(25, 0, 0),
                **_fingers("mcp", (38, 0, 0)), **_fingers("pip", (55, 0, 0)),
                **_fingers("dip", (30, 0, 0)))  # fmt: skip
-OPEN = _delta(thumb_cmc=(-10, 28, 5), thumb_mcp=(-10, 0, 0), **_fingers("mcp", (-8, 0, 0)),
+OPEN = _delta(thumb_cmc=(-8, 12, 0), thumb_mcp=(-10, 0, 0), **_fingers("mcp", (-8, 0, 0)),
               **_fingers("pip", (-6, 0, 0)))  # fmt: skip
-PINCH_INDEX = _delta(thumb_cmc=(30, 12, -25), thumb_mcp=(25, 0, 0), thumb_ip=(25, 0, 0),
+PINCH_INDEX = _delta(thumb_cmc=(38, 10, -25), thumb_mcp=(25, 0, 0), thumb_ip=(25, 0, 0),
                      index_mcp=(45, -4, 0), index_pip=(50, 0, 0), index_dip=(25, 0, 0))  # fmt: skip
 CROSS_INDEX = _delta(index_mcp=(24, -22, 0), index_pip=(10, 0, 0), middle_mcp=(0, 7, 0))
-PINCH_LITTLE = _delta(thumb_cmc=(45, 5, -50), thumb_mcp=(30, 0, 0), thumb_ip=(25, 0, 0),
+PINCH_LITTLE = _delta(thumb_cmc=(55, 0, -45), thumb_mcp=(30, 0, 0), thumb_ip=(25, 0, 0),
                       little_mcp=(55, 8, 0), little_pip=(55, 0, 0), little_dip=(30, 0, 0),
                       ring_mcp=(30, 0, 0), ring_pip=(30, 0, 0))  # fmt: skip
 
