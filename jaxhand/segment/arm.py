@@ -86,7 +86,7 @@ def _unit(v):
     return v / np.where(n > 1e-12, n, 1.0), n[..., 0]
 
 
-def _hypotheses(Xs, Ns, h, m: ArmModel, max_perp: float, min_sep: float):
+def _hypotheses(Xs, Ns, h, m: ArmModel, max_perp: float, min_sep: float, shoulder=None):
     """Minimal solver, vectorised over B triples: shifted points Xs (B, 3, 3), normals Ns.
 
     Returns elbow (B, 3), lower and upper directions (B, 3), straight (B,) and valid (B,).
@@ -126,8 +126,12 @@ def _hypotheses(Xs, Ns, h, m: ArmModel, max_perp: float, min_sep: float):
     upper = np.where(l1_lower[:, None], d2, sp * d1)
     # straight arm: along l1 towards h
     vs = np.where(np.sum(d1 * (h - xi), -1) >= 0, 1.0, -1.0)[:, None] * d1
-    h_on = xi + np.sum((h - xi) * vs, -1, keepdims=True) * vs  # h projected onto l1
-    e_str = h_on - (m.lower_length_mm + m.palm_offset_mm) * vs
+    if shoulder is None:
+        h_on = xi + np.sum((h - xi) * vs, -1, keepdims=True) * vs  # h projected onto l1
+        e_str = h_on - (m.lower_length_mm + m.palm_offset_mm) * vs
+    else:
+        s_on = xi + np.sum((shoulder - xi) * vs, -1, keepdims=True) * vs
+        e_str = s_on + m.upper_length_mm * vs
     elbow = np.where(straight[:, None], e_str, e_bent)
     lower = np.where(straight[:, None], vs, lower)
     upper = np.where(straight[:, None], -vs, upper)
@@ -183,6 +187,7 @@ def fit_arm(
     wrist_window_mm: tuple[float, float, float] = (-10.0, 90.0, 50.0),
     min_points: int = 50,
     min_share: float = 0.15,
+    shoulder=None,
     rng: np.random.Generator | None = None,
 ) -> ArmFit:
     """Fit the two-cylinder arm to points (N, 3) mm with normals (N, 3) (§2.3.2).
@@ -194,10 +199,15 @@ def fit_arm(
     the wrist), so that the hand itself is not taken for the forearm. Returns
     :meth:`ArmFit.failed` (``ok`` False) with fewer than ``min_points`` points, no acceptable
     hypothesis, or fewer than ``min_points`` lower-arm inliers or ``min_share`` inliers.
+    ``shoulder`` (3,) mm, when known (the last fit that saw the elbow bent), places the elbow
+    of a straight arm instead: L_U from the shoulder along the arm.
     """
     X = np.asarray(points, np.float64)
     Nn = np.asarray(normals, np.float64)
     h = np.asarray(hand_point, np.float64)
+    if shoulder is not None:
+        shoulder = np.asarray(shoulder, np.float64)
+        shoulder = shoulder if np.all(np.isfinite(shoulder)) else None
     N = len(X)
     keep = np.all(np.isfinite(X), 1) & np.all(np.isfinite(Nn), 1)
     if N < min_points or keep.sum() < min_points or not np.all(np.isfinite(h)):
@@ -214,8 +224,12 @@ def fit_arm(
     best_score, best = -1, None
     for _ in range(max_batches):
         tri = ids[rng.integers(0, len(ids), size=(batch, 3))]
-        e, vl, vu, straight, valid = _hypotheses(Xm[tri], Nn[tri], h, model, max_perp, min_sep_mm)
-        valid &= _in_window(e, vl, h, model, wrist_window_mm)
+        e, vl, vu, straight, valid = _hypotheses(
+            Xm[tri], Nn[tri], h, model, max_perp, min_sep_mm, shoulder
+        )
+        win = _in_window(e, vl, h, model, wrist_window_mm)
+        # a straight arm placed from the shoulder does not depend on the hand point
+        valid &= win | (straight & (shoulder is not None))
         if not valid.any():
             continue
         e, vl, vu, straight = e[valid], vl[valid], vu[valid], straight[valid]
@@ -229,8 +243,10 @@ def fit_arm(
         return ArmFit.failed(N)
     e, vl, vu, straight = best
     for _ in range(3):
-        new = _refine(XL_all, XU_all, keep, e, vl, vu, h, model)
-        if _in_window(new[0][None], new[1][None], h, model, wrist_window_mm)[0]:
+        new = _refine(XL_all, XU_all, keep, e, vl, vu, h, model, shoulder=shoulder)
+        if (new[3] and shoulder is not None) or _in_window(
+            new[0][None], new[1][None], h, model, wrist_window_mm
+        )[0]:
             e, vl, vu, straight = new[:4]
         inl_l, inl_u = new[4:]
     inl_l, inl_u = _inliers(XL_all, XU_all, keep, e, vl, vu, model)
@@ -266,7 +282,7 @@ def _inliers(XL, XU, keep, e, vl, vu, m: ArmModel):
     return keep & (dl < m.inlier_mm) & (dl <= du), keep & (du < m.inlier_mm) & (du < dl)
 
 
-def _refine(XL, XU, keep, e, vl, vu, h, m: ArmModel, min_inliers: int = 20):
+def _refine(XL, XU, keep, e, vl, vu, h, m: ArmModel, min_inliers: int = 20, shoulder=None):
     """One refinement: line fits to each cylinder's inliers, elbow at their closest approach."""
     inl_l, inl_u = _inliers(XL, XU, keep, e, vl, vu, m)
     straight = True
@@ -286,7 +302,10 @@ def _refine(XL, XU, keep, e, vl, vu, h, m: ArmModel, min_inliers: int = 20):
                 straight = False
                 vu = diru
     if e_new is None:  # no bend seen: the lower arm ends at the hand point (thesis)
-        hp = cl + ((h - cl) @ dirl) * dirl
-        e_new = hp - (m.lower_length_mm + m.palm_offset_mm) * dirl
+        if shoulder is None:
+            hp = cl + ((h - cl) @ dirl) * dirl
+            e_new = hp - (m.lower_length_mm + m.palm_offset_mm) * dirl
+        else:
+            e_new = cl + ((shoulder - cl) @ dirl) * dirl + m.upper_length_mm * dirl
         vu = -dirl
     return e_new, dirl, vu, straight, inl_l, inl_u

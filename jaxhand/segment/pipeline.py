@@ -16,6 +16,7 @@ import dataclasses
 import time
 from collections.abc import Iterable
 
+import cv2
 import numpy as np
 
 from jaxhand.camera import Intrinsics
@@ -46,7 +47,7 @@ class SegmentConfig:
     plane_iterations: int = 256
     # skin (§2.2.1, eq. 2.1): squared Mahalanobis threshold (9.21 = 99 % of the model)
     skin_threshold: float = 9.21
-    skin_patch_mm: float = 20.0
+    skin_patch_mm: float = 100.0  # training patch radius: the whole hand around the palm
     # depth segmentation (§2.2.2)
     patch_radius_mm: float = 60.0
     patch_tau_mm: float | None = None
@@ -99,8 +100,9 @@ class Segmenter:
     """Runs Algorithm 3 steps 1–7 on :class:`jaxhand.io.Frame` s (module doc).
 
     ``skin`` None means depth-only. The segmenter remembers the last table plane (a RANSAC
-    candidate for the next frame) and the last fitted palm centre, used as the hand point when
-    the caller gives none (the hand-point rule of :mod:`.hand_points`).
+    candidate for the next frame), the last fitted palm centre, used as the hand point when
+    the caller gives none (the hand-point rule of :mod:`.hand_points`), and the shoulder of the
+    last fit that saw the elbow bent, which places the elbow when the arm is straight.
     """
 
     def __init__(
@@ -117,18 +119,29 @@ class Segmenter:
         self.skin = skin
         self.rng = np.random.default_rng(seed)
         self.plane: Plane | None = None
-        self.last_hand_point: np.ndarray | None = (
-            None if init_keypoints is None else palm_from_keypoints(init_keypoints)
-        )
+        self.last_hand_point: np.ndarray | None = None
+        self.last_shoulder: np.ndarray | None = None
+        self._init_wrist: np.ndarray | None = None
+        if init_keypoints is not None:
+            self.set_init(init_keypoints)
+
+    def set_init(self, keypoints_mm) -> None:
+        """Use ``init.json``'s keypoints (21, 3) mm for the next frame: its palm centre is the
+        hand point, and its wrist calibrates the forearm length (|wrist − fitted elbow|, kept
+        when within ±25 % of the default) if that frame shows the elbow bent."""
+        kp = np.asarray(keypoints_mm, float).reshape(21, 3)
+        self.last_hand_point = palm_from_keypoints(kp)
+        self._init_wrist = kp[0]
 
     # ------------------------------------------------------------------ skin training (§2.8)
 
     def train_skin(self, frames: Iterable, hand_points=None) -> SkinModel:
         """Train the skin model from patches around the hand point in many frames (§2.2.1).
 
-        Each frame is first segmented depth-only; the patch is the pixels within
-        ``skin_patch_mm`` of the hand point that are hand pixels. ``hand_points`` (one per
-        frame, or None) overrides the rule. Sets and returns :attr:`skin`.
+        Each frame is first segmented depth-only; the patch is the hand pixels (less a
+        one-pixel border of mixed colours) within ``skin_patch_mm`` of the hand point, so the
+        model sees the shading of the whole hand, not of the palm's centre only.
+        ``hand_points`` (one per frame, or None) overrides the rule. Sets and returns :attr:`skin`.
         """
         saved_skin, saved_hp = self.skin, self.last_hand_point
         self.skin = None
@@ -144,7 +157,8 @@ class Segmenter:
             patch = patch_pixels(
                 frame.depth_mm, res.hand_point, self.intrinsics, radius_mm=self.config.skin_patch_mm
             )
-            trainer.add(frame.color, patch & res.hand_mask)
+            inner = cv2.erode(res.hand_mask.view(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            trainer.add(frame.color, patch & inner)
         self.last_hand_point = saved_hp
         self.skin = saved_skin
         self.skin = trainer.model()
@@ -259,8 +273,10 @@ class Segmenter:
         lap("normals")
         arm = fit_arm(
             pts[nok], normals[nok], hp, model=cfg.arm, batch=cfg.ransac_batch,
-            max_batches=cfg.ransac_batches, rng=self.rng,
+            max_batches=cfg.ransac_batches, shoulder=self.last_shoulder, rng=self.rng,
         )  # fmt: skip
+        if self._init_wrist is not None:
+            arm = self._calibrate(arm, pts[nok], normals[nok], hp)
         lap("arm")
         # step 7: hand pixels
         if arm.ok:
@@ -270,7 +286,8 @@ class Segmenter:
         else:
             flags.append("no_arm")
             hand = hand_pixels(depth, region, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
-            next_hp = hp
+            _, _, hpts = region_points(depth, hand, intr)
+            next_hp = hpts.mean(axis=0) if len(hpts) else hp  # follow the hand's centroid
         images["hand"] = hand
         n_hand = int(hand.sum())
         if n_hand < cfg.min_hand_points:
@@ -281,10 +298,27 @@ class Segmenter:
         )  # fmt: skip
         lap("observation")
         self.last_hand_point = next_hp
+        if arm.ok and not arm.straight:
+            self.last_shoulder = arm.shoulder
         return SegmentResult(
             hand_mask=hand, region_mask=region, arm=arm, hand_point=hp, next_hand_point=next_hp,
             observation=obs, flags=tuple(flags), images=images, timings_ms=t, plane=plane,
         )  # fmt: skip
+
+    def _calibrate(self, arm: ArmFit, pts, normals, hp) -> ArmFit:
+        """Forearm length from the init wrist and this frame's elbow (see :meth:`set_init`)."""
+        wrist, self._init_wrist = self._init_wrist, None
+        if not arm.ok or arm.straight:
+            return arm
+        m = self.config.arm
+        L = float(np.linalg.norm(wrist - arm.elbow))
+        if not 0.75 * m.lower_length_mm < L < 1.25 * m.lower_length_mm:
+            return arm
+        model = dataclasses.replace(m, lower_length_mm=L)
+        self.config = dataclasses.replace(self.config, arm=model)
+        refit = fit_arm(pts, normals, hp, model=model, batch=self.config.ransac_batch,
+                        max_batches=self.config.ransac_batches, rng=self.rng)  # fmt: skip
+        return refit if refit.ok else arm
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is

@@ -3,8 +3,11 @@
 Depth segmentation grows the arm mask from the hand point by circular patches of metric radius
 ``r`` (converted to pixels at each centre's depth). A patch keeps the pixels of the candidate
 mask whose depth differs from its centre's by less than τ (slightly more than r), connected to
-the centre; the next centres lie on the patch's circular boundary, at the middle of each
-boundary arc of the kept mask longer than τ_br.
+the centre. We measure that difference from the centre's tangent plane (a plane fitted to the
+patch's inner half) rather than from the centre's depth: the same for a surface facing the
+camera, but a forearm receding steeply from the camera is followed instead of cut. The next
+centres lie on the patch's circular boundary, at the middle of each boundary arc of the kept
+mask longer than τ_br.
 
 The thesis follows one chain, the arc furthest from the previous centre (``branching=False``).
 By default every new arc starts a patch (a breadth-first tree of patches, stopped after a path
@@ -80,6 +83,21 @@ def _arcs(on: np.ndarray) -> list[tuple[int, int]]:
     return [((int(a) + start) % K, int(b - a)) for a, b in zip(s, e, strict=True)]
 
 
+def _tangent_depth(Dw, Cw, vv, uu, zc, tau, rp, mm_per_px, max_slope=4.0):
+    """Depth (window) of the tangent plane at the centre, D ≈ d0 + gu·du + gv·dv, fitted to the
+    candidate pixels within rp/2 whose depth is within τ of the centre's (flat if fewer than
+    10); its slope is limited to ``max_slope`` mm of depth per mm across (76°)."""
+    inner = Cw & (vv * vv + uu * uu <= 0.25 * rp * rp) & (np.abs(Dw - zc) < tau)
+    dv, du = np.nonzero(inner)
+    if len(dv) < 10:
+        return np.float32(zc)
+    A = np.stack([np.ones(len(dv)), du + uu[0, 0], dv + vv[0, 0]], axis=1).astype(np.float64)
+    d0, gu, gv = np.linalg.lstsq(A, Dw[inner].astype(np.float64), rcond=None)[0]
+    lim = max_slope * mm_per_px
+    k = min(1.0, lim / max(np.hypot(gu, gv), 1e-12))
+    return (d0 + k * gu * uu + k * gv * vv).astype(np.float32)
+
+
 def propagate_patches(
     depth_mm: np.ndarray,
     candidate: np.ndarray,
@@ -92,11 +110,14 @@ def propagate_patches(
     max_path_mm: float = 750.0,
     max_patches: int = 200,
     branching: bool = True,
+    tangent: bool = True,
 ) -> Propagation:
     """Depth segmentation by circular patches from ``seed`` (row, col) (§2.2.2).
 
     ``depth_mm`` (H, W) mm; ``candidate`` (H, W) bool: pixels that may belong to the arm (the
-    skin region, or all non-plane depth in depth-only mode). τ defaults to 1.25 r.
+    skin region, or all non-plane depth in depth-only mode). τ defaults to 1.25 r. With
+    ``tangent`` the gate is |D_p − D̂_p| < τ with D̂ the centre's tangent plane (module doc);
+    without it, the thesis's |D_p − D_c| < τ.
     """
     D = np.asarray(depth_mm, np.float32)
     C = np.asarray(candidate, bool) & (D > 0)
@@ -121,7 +142,10 @@ def propagate_patches(
         R = int(np.ceil(rp))
         a, b, e, f = max(0, r - R), min(H, r + R + 1), max(0, c - R), min(W, c + R + 1)
         vv, uu = np.ogrid[a - r : b - r, e - c : f - c]
-        M = (vv * vv + uu * uu <= rp * rp) & C[a:b, e:f] & (np.abs(D[a:b, e:f] - zc) < tau)
+        Dw, Cw = D[a:b, e:f], C[a:b, e:f]
+        disk = vv * vv + uu * uu <= rp * rp
+        pred = _tangent_depth(Dw, Cw & disk, vv, uu, zc, tau, rp, zc / intr.fx) if tangent else zc
+        M = disk & Cw & (np.abs(Dw - pred) < tau)
         if not M[r - a, c - e]:
             continue
         _, lab = cv2.connectedComponents(M.view(np.uint8), connectivity=8)
