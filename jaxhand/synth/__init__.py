@@ -67,7 +67,7 @@ def make_scene(
     if not scale > 0:
         raise ValueError(f"hand scale must be positive, got {scale}")
     skel = HandSkeleton.make(scale, jitter=0.03, rng=rng)
-    cam_pos = np.array([-60.0, -900.0, 850.0]) + rng.uniform([-120, -80, -60], [120, 80, 60])
+    cam_pos = np.array([-60.0, -1050.0, 850.0]) + rng.uniform([-120, -80, -60], [120, 80, 60])
     target = np.array([-110.0, 250.0, 215.0]) + rng.uniform(-30, 30, 3)
     camera = look_at(cam_pos, target, intrinsics)
     tone = float(rng.uniform(0.0, 1.0))

@@ -166,7 +166,7 @@ def fast(s: float, p: dict) -> MotionFrame:
     return MotionFrame(w, palm_frame(fingers, RAISED_DORSAL), np.deg2rad(ang))
 
 
-BALL_ON_TABLE = np.array([-95.0, -175.0, 22.0])
+BALL_ON_TABLE = np.array([-95.0, -70.0, 22.0])
 
 
 def reach(s: float, p: dict) -> MotionFrame:
