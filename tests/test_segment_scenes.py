@@ -123,6 +123,66 @@ def arm_scene(
     }
 
 
+SKIN_CBCR = np.array([-25.0, 30.0])
+SKIN_COV = np.array([[12.0, -4.0], [-4.0, 9.0]])
+
+
+def skin_rgb(mask_shape, rng, mean=SKIN_CBCR, cov=SKIN_COV, luma=(90.0, 170.0)) -> np.ndarray:
+    """uint8 RGB pixels whose (Cb, Cr) = (B − Y, R − Y) follow N(mean, cov), luma uniform."""
+    c = rng.multivariate_normal(mean, cov, size=mask_shape)
+    y = rng.uniform(*luma, size=mask_shape)
+    B = c[..., 0] + y
+    R = c[..., 1] + y
+    G = (y - 0.299 * R - 0.114 * B) / 0.587
+    return np.clip(np.rint(np.stack([R, G, B], -1)), 0, 255).astype(np.uint8)
+
+
+def seated_scene(intr: Intrinsics = KINECT_V1, *, distance: float = 1300.0, seed: int = 0):
+    """A table seen from above (skin-coloured wood), an arm resting on it with the elbow bent,
+    the hand (a flat ellipsoid) raised just above the table, a face behind. Returns a dict:
+    ``depth`` (H, W) float32 mm (1 mm steps), ``color`` uint8 RGB, ``hand`` mask (pixels of
+    hand points distal of the wrist), ``arm`` (3, 3) shoulder/elbow/wrist, ``palm`` (3,)."""
+    rng = np.random.default_rng(seed)
+    R = rays(intr)
+    tilt = np.deg2rad(40.0)
+    up = np.array([0.0, -np.cos(tilt), -np.sin(tilt)])  # table normal, towards the camera
+    fwd = np.array([0.0, -np.sin(tilt), np.cos(tilt)])  # along the table, away from the camera
+    right = np.array([1.0, 0.0, 0.0])
+    p0 = np.array([0.0, 120.0, distance])
+    table = hit_plane(R, up, p0, centre=p0, axes=[right, fwd], half=[600.0, 500.0])
+    lift = 60.0  # forearm axis height above the table
+    wrist = p0 + lift * up - 180.0 * fwd + 20.0 * right
+    elbow = wrist + 250.0 * fwd - 60.0 * right
+    shoulder = elbow + 315.0 * (0.6 * up + 0.8 * right)
+    lower = hit_capsule(R, elbow, wrist, 35.0)
+    upper = hit_capsule(R, elbow, shoulder, 45.0)
+    v = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+    palm = wrist + 45.0 * v + 10.0 * up
+    rot = np.stack([v, np.cross(up, v), up], axis=1)
+    hand = hit_ellipsoid(R, palm, rot, [75.0, 45.0, 16.0])
+    face = hit_sphere(R, shoulder + 300.0 * fwd + 150 * up - 200 * right, 100.0)
+    depth, lab = compose(table, lower, upper, hand, face)
+    depth = np.round(depth).astype(np.float32)
+    depth[depth > 4000] = 0
+    color = np.zeros(depth.shape + (3,), np.uint8)
+    skinlike = (lab >= 0) & (lab != 0)
+    color[skinlike] = skin_rgb(int(skinlike.sum()), rng)
+    wood = lab == 0
+    color[wood] = skin_rgb(int(wood.sum()), rng, luma=(120.0, 160.0))  # skin-like table
+    color[lab < 0] = (30, 60, 200)
+    P = R * depth[..., None]
+    distal = ((P - wrist) @ v > 0) & (np.linalg.norm(P - wrist, axis=-1) < 230.0)
+    hand_mask = (depth > 0) & np.isin(lab, [1, 3]) & distal
+    return {
+        "depth": depth,
+        "color": color,
+        "label": lab,
+        "hand": hand_mask,
+        "arm": np.stack([shoulder, elbow, wrist]),
+        "palm": palm,
+    }
+
+
 # ----------------------------------------------------------------------------- ray-caster checks
 
 

@@ -24,15 +24,16 @@ __all__ = ["ArmFit", "ArmModel", "fit_arm", "segment_distance"]
 
 @dataclasses.dataclass(frozen=True)
 class ArmModel:
-    """Fixed arm cylinders, mm. Adult defaults, roughly the mean of men and women in ANSUR II
-    (Gordon et al. 2014, US Army anthropometric survey): radiale–stylion (forearm) length
-    ≈ 255 mm, acromion–radiale (upper arm) ≈ 325 mm; forearm circumference ≈ 215 mm midway
-    between the flexed maximum (≈ 275) and the wrist (≈ 165), radius ≈ 35 mm; upper arm
-    circumference ≈ 290 mm, radius ≈ 45 mm. ``palm_offset_mm``: wrist to palm centre (the hand
+    """Fixed arm cylinders, mm, adult defaults. Lengths, joint centre to joint centre: upper arm
+    0.186 H and forearm 0.146 H of stature H (Winter 2009, "Biomechanics and Motor Control of
+    Human Movement", Table 4.1) at H ≈ 1.70 m (mean of men and women): 315 and 250 mm. Radii
+    from ANSUR II circumferences (Gordon et al. 2014), mean of men and women: forearm ≈ 215 mm
+    around midway between its flexed maximum (≈ 275) and the wrist (≈ 165), radius ≈ 35 mm;
+    upper arm ≈ 290 mm, radius ≈ 45 mm. ``palm_offset_mm``: wrist to palm centre (the hand
     point), half the default palm length of :class:`jaxhand.hand.HandShape`."""
 
-    lower_length_mm: float = 255.0
-    upper_length_mm: float = 325.0
+    lower_length_mm: float = 250.0
+    upper_length_mm: float = 315.0
     lower_radius_mm: float = 35.0
     upper_radius_mm: float = 45.0
     palm_offset_mm: float = 41.0

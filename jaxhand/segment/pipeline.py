@@ -310,15 +310,19 @@ class Segmenter:
         wrist, self._init_wrist = self._init_wrist, None
         if not arm.ok or arm.straight:
             return arm
-        m = self.config.arm
-        L = float(np.linalg.norm(wrist - arm.elbow))
-        if not 0.75 * m.lower_length_mm < L < 1.25 * m.lower_length_mm:
-            return arm
-        model = dataclasses.replace(m, lower_length_mm=L)
-        self.config = dataclasses.replace(self.config, arm=model)
-        refit = fit_arm(pts, normals, hp, model=model, batch=self.config.ransac_batch,
-                        max_batches=self.config.ransac_batches, rng=self.rng)  # fmt: skip
-        return refit if refit.ok else arm
+        m0 = self.config.arm
+        for _ in range(2):  # the elbow moves a little once the length is right: twice
+            L = float(np.linalg.norm(wrist - arm.elbow))
+            if not 0.75 * m0.lower_length_mm < L < 1.25 * m0.lower_length_mm:
+                return arm
+            model = dataclasses.replace(m0, lower_length_mm=L)
+            refit = fit_arm(pts, normals, hp, model=model, batch=self.config.ransac_batch,
+                            max_batches=self.config.ransac_batches, rng=self.rng)  # fmt: skip
+            if not refit.ok or refit.straight:
+                break
+            arm = refit
+            self.config = dataclasses.replace(self.config, arm=model)
+        return arm
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is

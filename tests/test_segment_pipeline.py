@@ -1,0 +1,104 @@
+"""Segmenter (Algorithm 3 steps 1–7) end to end on a constructed scene, and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_segment_scenes import SKIN_CBCR, SKIN_COV, seated_scene
+
+from jaxhand.camera import KINECT_V1
+from jaxhand.io.base import Frame
+from jaxhand.observation import HandObservation
+from jaxhand.segment import SegmentConfig, Segmenter, SkinModel, palm_from_keypoints
+
+SKIN = SkinModel(mean=SKIN_CBCR, cov=SKIN_COV)
+
+
+@pytest.fixture(scope="module", params=[900.0, 1900.0])
+def scene(request):
+    return seated_scene(distance=request.param)
+
+
+def _frame(s, color=True):
+    return Frame(index=0, timestamp=0.0, depth_mm=s["depth"], color=s["color"] if color else None)
+
+
+def _iou(a, b):
+    return (a & b).sum() / (a | b).sum()
+
+
+@pytest.mark.parametrize("color", [True, False])
+def test_hand_mask_and_arm(scene, color):
+    """Table (skin-coloured) removed, arm fitted, hand pixels distal of the wrist found."""
+    seg = Segmenter(KINECT_V1, skin=SKIN if color else None, seed=0)
+    r = seg.segment(_frame(scene, color), hand_point=scene["palm"])
+    assert r.error is None and r.ok
+    assert ("depth_only" in r.flags) != color
+    assert r.plane is not None and "no_plane" not in r.flags
+    assert _iou(r.hand_mask, scene["hand"]) > 0.95
+    assert np.linalg.norm(r.arm.elbow - scene["arm"][1]) < 10.0
+    assert np.linalg.norm(r.arm.wrist - scene["arm"][2]) < 10.0
+    obs = r.observation
+    assert isinstance(obs, HandObservation) and obs.depth.shape == (128, 128)
+    assert int(obs.n_points) == int(r.hand_mask[obs_window(obs)].sum())
+    assert np.allclose(np.asarray(obs.arm), r.arm.points, atol=1e-3)
+    assert set(r.images) >= {"plane", "region", "hand"}
+
+
+def obs_window(obs):
+    u0, v0 = (int(x) for x in np.asarray(obs.origin))
+    S = obs.crop_size
+    return slice(v0, v0 + S), slice(u0, u0 + S)
+
+
+def test_first_frame_without_hand_point(scene):
+    """No init, no tracking: the region nearest the camera gives the hand point."""
+    seg = Segmenter(KINECT_V1, skin=SKIN, seed=1)
+    r = seg.segment(_frame(scene))
+    assert r.ok and _iou(r.hand_mask, scene["hand"]) > 0.9
+    # the next frame's hand point is the fitted palm, near the true one
+    assert np.linalg.norm(seg.last_hand_point - scene["palm"]) < 30.0
+
+
+def test_skin_training_from_depth_only_segmentation(scene):
+    seg = Segmenter(KINECT_V1, seed=0)
+    seg.last_hand_point = scene["palm"]
+    model = seg.train_skin([_frame(scene)] * 2)
+    assert np.allclose(model.mean, SKIN_CBCR, atol=1.5)
+    assert seg.skin is model
+
+
+def test_init_keypoints_give_hand_point_and_forearm_length():
+    s = seated_scene(distance=1300.0)
+    kp = np.zeros((21, 3))
+    kp[0] = s["arm"][2]  # wrist
+    kp[9] = 2 * s["palm"] - s["arm"][2]  # middle MCP: the palm centre is their midpoint
+    assert np.allclose(palm_from_keypoints(kp), s["palm"])
+    cfg = SegmentConfig(arm=dataclasses.replace(SegmentConfig().arm, lower_length_mm=230.0))
+    seg = Segmenter(KINECT_V1, config=cfg, skin=SKIN, init_keypoints=kp, seed=0)
+    r = seg.segment(_frame(s))
+    assert abs(seg.config.arm.lower_length_mm - 250.0) < 8.0  # calibrated from 230 to ≈ 250
+    assert np.linalg.norm(r.arm.wrist - s["arm"][2]) < 10.0
+
+
+def test_bad_input_is_flagged_not_raised():
+    seg = Segmenter(KINECT_V1, skin=SKIN, seed=0)
+    H, W = KINECT_V1.shape
+    empty = Frame(index=0, timestamp=0.0, depth_mm=np.zeros((H, W), np.float32))
+    r = seg.segment(empty)
+    assert not r.ok and "empty" in r.flags and r.observation.depth.shape == (128, 128)
+    unreadable = dataclasses.replace(empty, flags=("unreadable",))
+    assert "empty" in seg.segment(unreadable).flags
+    s = seated_scene(distance=1300.0)
+    blue = np.zeros_like(s["color"])
+    blue[...] = (20, 40, 220)
+    r = seg.segment(Frame(index=1, timestamp=0.0, depth_mm=s["depth"], color=blue),
+                    hand_point=s["palm"])  # fmt: skip
+    assert not r.ok and "no_skin" in r.flags
+    wrong = Frame(index=2, timestamp=0.0, depth_mm=np.ones((10, 10), np.float32))
+    r = seg.segment(wrong, hand_point=s["palm"])
+    assert not r.ok and "error" in r.flags and "intrinsics" in r.error
+    far = seg.segment(_frame(s), hand_point=s["palm"] + [0.0, 0.0, 1500.0])
+    assert not far.ok and {"no_skin", "no_region"} & set(far.flags)
