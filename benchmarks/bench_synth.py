@@ -2,6 +2,12 @@
 
     .venv/bin/python benchmarks/bench_synth.py [--frames 20] [--motion abduction]
     .venv/bin/python benchmarks/bench_synth.py --picture docs/synth_frame.png
+    .venv/bin/python benchmarks/bench_synth.py --model-floor --frames 8
+
+``--model-floor`` fits the tracker's model (``fit.fit_keypoints``) to the ground-truth
+keypoints of each frame and reports the outlier share (Fig. 3.1) of the synthetic hand's
+points against it: the share a tracker with perfect keypoints would still see, because the
+synthetic hand is a sphere-mesh and not the tracker's cylinders.
 
 Prints the median wall time per 640×480 frame of each stage (render: sphere-mesh sampling and
 splatting over the precomputed still backdrop; sensor: Kinect v1 model and colour; write: the
@@ -82,15 +88,47 @@ def bench(motion: str, frames: int, seed: int) -> None:
         print(f"  {name:<8} median {np.median(ts) * 1e3:7.1f} ms   max {np.max(ts) * 1e3:7.1f} ms")
 
 
+def model_floor(motion: str, frames: int, seed: int) -> None:
+    from jaxhand import evaluate, fit
+    from jaxhand import hand as H
+    from jaxhand.synth import make_recording
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = make_recording(motion, Path(tmp) / "rec", frames=frames, seed=seed)
+        gt = np.load(rec / "groundtruth" / "keypoints.npy")
+        res = Path(tmp) / "res"
+        res.mkdir()
+        kps, centre, rotation = [], [], []
+        for k in gt:
+            r = fit.fit_keypoints(k)
+            parts = H.forward(r.pose, r.shape)
+            kps.append(np.asarray(r.keypoints))
+            centre.append(np.asarray(parts.centre))
+            rotation.append(np.asarray(parts.rotation))
+        np.save(res / "keypoints.npy", np.array(kps))
+        sh = r.shape
+        shape = {n: np.asarray(getattr(sh, n)) for n in ("lengths", "radii", "palm_axes")}
+        shape["attachments"] = np.asarray(sh.attachments)
+        np.savez(res / "parts.npz", centre=np.array(centre), rotation=np.array(rotation), **shape)
+        rep = evaluate.evaluate_dirs(res, rec)
+    o = np.array([x for x in rep["outlier_share"]["per_frame"] if x is not None])
+    print(f"motion {motion}, {frames} frames, seed {seed}: tracker model fitted to the truth")
+    print(f"  keypoint error of the fit: mean {rep['keypoint_error_mm']['mean']:.2f} mm")
+    print(f"  outlier share (> 5 mm): mean {o.mean():.3f}, min {o.min():.3f}, max {o.max():.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--motion", default="abduction", choices=sorted(motions.MOTIONS))
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--picture", type=Path, default=None, help="write the picture here instead")
+    ap.add_argument("--model-floor", action="store_true", help="outlier share of a perfect fit")
     args = ap.parse_args()
     if args.picture is not None:
         picture(args.picture)
+    elif args.model_floor:
+        model_floor(args.motion, args.frames, args.seed)
     else:
         bench(args.motion, args.frames, args.seed)
 
