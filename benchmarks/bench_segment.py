@@ -142,6 +142,9 @@ def cmd_hmodel(args) -> None:
         gt = cv2.imread(str(d / "mask.png"), -1) > 0
         f = Frame(index=0, timestamp=0.0, depth_mm=depth, color=color)
         seg = Segmenter(intr, seed=0)  # no init, no tracking: the nearest-region rule
+        if args.color:  # skin model trained on the frame itself (its depth-only hand pixels)
+            seg.train_skin([f])
+            seg.last_hand_point = None
         r = seg.segment(f if args.color else _no_color(f))
         ious.append(_iou(gt, r.hand_mask))
         print(f"{d.name:3s} IoU={ious[-1]:.3f} flags={r.flags}", flush=True)

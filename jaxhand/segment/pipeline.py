@@ -45,8 +45,9 @@ class SegmentConfig:
     plane_threshold_mm: float = 10.0
     plane_min_area_mm2: float = 5.0e4
     plane_iterations: int = 256
-    # skin (§2.2.1, eq. 2.1): squared Mahalanobis threshold (9.21 = 99 % of the model)
-    skin_threshold: float = 9.21
+    # skin (§2.2.1, eq. 2.1): squared Mahalanobis threshold (13.8 = 99.9 % of the model)
+    skin_threshold: float = 13.8
+    skin_close_px: int = 1
     skin_patch_mm: float = 100.0  # training patch radius: the whole hand around the palm
     # depth segmentation (§2.2.2)
     patch_radius_mm: float = 60.0
@@ -227,7 +228,11 @@ class Segmenter:
         skin_on = self.skin is not None and color is not None
         if skin_on:
             m2 = self.skin.mahalanobis2(chrominance(color))
-            skin = (m2 < cfg.skin_threshold) & valid
+            skin = m2 < cfg.skin_threshold
+            if cfg.skin_close_px > 0:  # close pinholes of sensor noise in the skin mask
+                k = np.ones((2 * cfg.skin_close_px + 1,) * 2, np.uint8)
+                skin = cv2.morphologyEx(skin.view(np.uint8), cv2.MORPH_CLOSE, k) > 0
+            skin &= valid
             images["skin_density"] = np.exp(-0.5 * m2).astype(np.float32)
             images["skin"] = skin
             candidate = skin
