@@ -24,13 +24,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jaxhand.synth import KinectV1, make_scene, motions, scene
+from jaxhand.synth import KinectV1, make_scene, motions, scene, subject_motion_params
 
 
 def picture(path: Path, motion: str = "abduction", seed: int = 0, phase: float = 1 / 16) -> None:
     """Depth (no data in blue, as the thesis's Fig. 2.1) beside colour, with the hand mask."""
     sc, _ = make_scene(seed)
-    p = motions.motion_params(np.random.default_rng([seed, 2]), sc.skeleton.length_mm)
+    p = subject_motion_params(sc, seed)
     mf = motions.MOTIONS[motion](phase, p)
     r = scene.render(sc, mf.wrist, mf.palm_rotation, mf.angles, mf.ball)
     rng = np.random.default_rng(0)
@@ -55,7 +55,7 @@ def bench(motion: str, frames: int, seed: int) -> None:
     from jaxhand.synth.scene import backdrop
 
     sc, _ = make_scene(seed)
-    p = motions.motion_params(np.random.default_rng([seed, 2]), sc.skeleton.length_mm)
+    p = subject_motion_params(sc, seed)
     mfs = motions.motion_frames(motion, frames, p)
     k = KinectV1()
     t0 = time.perf_counter()
@@ -69,7 +69,8 @@ def bench(motion: str, frames: int, seed: int) -> None:
             for i, mf in enumerate(mfs):
                 rng = np.random.default_rng([seed, 3, i])
                 a = time.perf_counter()
-                r = scene.render(sc, mf.wrist, mf.palm_rotation, mf.angles, mf.ball, still=still)
+                r = scene.render(sc, mf.wrist, mf.palm_rotation, mf.angles, mf.ball, still=still,
+                                 ball_held=mf.ball_held)  # fmt: skip
                 b = time.perf_counter()
                 depth, _ = k.measure(r.depth, sc.camera.intrinsics.fx, rng)
                 color = k.colour(r.rgb, rng)

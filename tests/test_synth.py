@@ -32,7 +32,7 @@ def rec_dir(tmp_path_factory) -> Path:
 def open_hand():
     """One ideal frame of the spread hand (abduction, mid-spread), palm to the camera."""
     sc, _ = synth.make_scene(0)
-    p = motions.motion_params(np.random.default_rng(0), sc.skeleton.length_mm)
+    p = synth.subject_motion_params(sc, 0)
     mf = motions.abduction(1 / 16, p)  # the first full spread
     return sc, mf, synth.render_frame(sc, mf, np.random.default_rng(0))
 
@@ -46,6 +46,9 @@ def test_layout_and_groundtruth(rec_dir):
     assert kp.shape == (N, 21, 3) and ang.shape == (N, 15, 3) and arm.shape == (N, 3, 3)
     assert np.isfinite(kp).all() and (kp[..., 2] > 800).all() and (kp[..., 2] < 2200).all()
     np.testing.assert_allclose(arm[:, 2], kp[:, 0], atol=1e-3)  # the arm's wrist is the wrist
+    for a, b in ((0, 1), (1, 2)):  # rigid upper arm and forearm in every frame
+        seg = np.linalg.norm(arm[:, b] - arm[:, a], axis=1)
+        assert np.ptp(seg) < 0.01 and seg.min() > 200
     header, *rows = (g / "angles.csv").read_text().splitlines()
     assert header.split(",") == ["frame", "t_seconds", *H.ANGLE_COLUMNS]
     assert len(rows) == N

@@ -45,6 +45,7 @@ __all__ = [
     "SynthFrame",
     "make_recording",
     "make_scene",
+    "subject_motion_params",
     "render_frame",
     "handmesh",
     "motions",
@@ -99,6 +100,16 @@ def make_scene(
     return sc, subject
 
 
+def subject_motion_params(sc: Scene, seed: int) -> dict:
+    """The seeded motion variations of ``seed``'s subject in scene ``sc``."""
+    return motions.motion_params(
+        np.random.default_rng([int(seed), 2]),
+        sc.skeleton.length_mm,
+        shoulder=sc.shoulder,
+        arm_reach_mm=sc.upper_arm_mm + sc.forearm_mm,
+    )
+
+
 class SynthFrame:
     """One generated frame: ``depth`` (H, W) mm (0 = no data), ``color`` uint8 RGB,
     ``hand_mask``/``arm_mask`` bool, ``keypoints`` (21, 3), ``angles`` (15, 3), ``arm``
@@ -132,7 +143,8 @@ def render_frame(
     :func:`scene.backdrop`, to reuse across frames)."""
     sensor_model = sensor_model or KinectV1()
     intr = sc.camera.intrinsics
-    r = render(sc, mf.wrist, mf.palm_rotation, mf.angles, mf.ball, still=still)
+    r = render(sc, mf.wrist, mf.palm_rotation, mf.angles, mf.ball, still=still,
+               ball_held=mf.ball_held)  # fmt: skip
     depth, lost = sensor_model.measure(r.depth, intr.fx, rng)
     color = sensor_model.colour(r.rgb, rng)
     return SynthFrame(r, depth, color, intr, lost)
@@ -174,7 +186,7 @@ def make_recording(
         raise ValueError(f"frames must be >= 1, got {n}")
     sensor_model = sensor_model or KinectV1()
     sc, subject = make_scene(seed, hand_scale, intrinsics)
-    params = motions.motion_params(np.random.default_rng([int(seed), 2]), sc.skeleton.length_mm)
+    params = subject_motion_params(sc, seed)
     mfs = motions.motion_frames(motion, n, params)
     out = Path(out)
     kps = np.zeros((n, 21, 3), np.float32)

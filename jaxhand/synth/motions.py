@@ -39,6 +39,7 @@ class MotionFrame:
     palm_rotation: np.ndarray
     angles: np.ndarray
     ball: np.ndarray | None = None
+    ball_held: bool = False
 
 
 def palm_frame(fingers, dorsal) -> np.ndarray:
@@ -177,6 +178,15 @@ def reach(s: float, p: dict) -> MotionFrame:
     grasp_R = palm_frame([0.05, -1.0, -0.35], [0.55, 0.2, 1.0])  # turned a little thumb-up
     ball0 = BALL_ON_TABLE + p["offset"] * np.array([1.0, 1.0, 0.0])
     grasp_w = ball0 - grasp_R @ ball_local
+    if p.get("shoulder") is not None:  # slide the ball on the table to within reach
+        sh, far = np.asarray(p["shoulder"], float), 0.9 * p["arm_reach_mm"]
+        for _ in range(8):
+            d = grasp_w - sh
+            excess = np.linalg.norm(d) - far
+            if excess <= 0:
+                break
+            ball0 = ball0 - np.array([d[0], d[1], 0.0]) / np.hypot(d[0], d[1]) * excess
+            grasp_w = ball0 - grasp_R @ ball_local
     rest_w = np.array([-175.0, 240.0, 50.0]) + p["offset"] * np.array([1.0, 0.5, 0.0])
     pre_w = grasp_w + grasp_R @ np.array([-25.0, 0.0, 45.0])  # above and behind the ball
     raised_R = palm_frame(RAISED_FINGERS, RAISED_DORSAL)  # shows the ball to the camera
@@ -197,7 +207,7 @@ def reach(s: float, p: dict) -> MotionFrame:
     R = palm_frame(k["x"], k["z"])
     held = s >= 0.56
     ball = k["w"] + R @ ball_local if held else ball0
-    return MotionFrame(k["w"], R, np.deg2rad(k["a"]), ball)
+    return MotionFrame(k["w"], R, np.deg2rad(k["a"]), ball, held)
 
 
 def _fingers_delta(mcp_deg: float) -> np.ndarray:
@@ -214,9 +224,14 @@ MOTIONS: dict[str, Callable[[float, dict], MotionFrame]] = {
 DEFAULT_FRAMES = {"abduction": 220, "flex": 300, "reach": 180, "fast": 60, "cross": 180}
 
 
-def motion_params(rng: np.random.Generator, hand_length: float) -> dict:
-    """A subject's small variations (seeded): position offset, phase, amplitude, pace."""
+def motion_params(
+    rng: np.random.Generator, hand_length: float, *, shoulder=None, arm_reach_mm: float = 555.0
+) -> dict:
+    """A subject's small variations (seeded): position offset, phase, amplitude, pace; and
+    the subject's hand length, shoulder (world mm) and arm reach, which the reach respects."""
     return {
+        "shoulder": None if shoulder is None else np.asarray(shoulder, float),
+        "arm_reach_mm": float(arm_reach_mm),
         "offset": rng.uniform([-30.0, -30.0, -20.0], [30.0, 30.0, 20.0]),
         "phase": float(rng.uniform(0, 2 * np.pi)),
         "amplitude": float(rng.uniform(0.9, 1.1)),

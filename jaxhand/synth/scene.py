@@ -159,7 +159,8 @@ class Rendered:
 
 def arm_elbow(shoulder, wrist, upper: float, fore: float, hint) -> np.ndarray:
     """Elbow position of a two-link arm reaching ``wrist`` from ``shoulder`` (mm), on the side
-    of ``hint`` (a direction); the wrist is pulled in when out of reach."""
+    of ``hint`` (a direction). A wrist out of reach gets the elbow of the nearest reachable
+    point on its line (callers move the wrist there, see :func:`render`)."""
     s, w = np.asarray(shoulder, float), np.asarray(wrist, float)
     d = np.linalg.norm(w - s)
     a = (w - s) / d
@@ -325,14 +326,28 @@ def render(
     ball_w: np.ndarray | None = None,
     *,
     still: Backdrop | None = None,
+    ball_held: bool = False,
 ) -> Rendered:
     """Render one frame: the right hand's wrist (3,) and palm frame (3, 3) in world mm, its
     joint angles (15, 3) rad, the ball's centre (world) or None. ``still`` is the scene's
-    :func:`backdrop` (computed here when not given; pass it when rendering many frames)."""
+    :func:`backdrop` (computed here when not given; pass it when rendering many frames).
+
+    A wrist out of the arm's reach is moved to the nearest reachable point (with the ball, if
+    ``ball_held``), so the arm's segments keep their lengths; the ground truth follows."""
     cam = scene.camera
     intr = cam.intrinsics
     still = backdrop(scene) if still is None else still
     skel = scene.skeleton
+    wrist_w = np.asarray(wrist_w, float)
+    reach = wrist_w - scene.shoulder
+    dist = np.linalg.norm(reach)
+    lo = abs(scene.upper_arm_mm - scene.forearm_mm) + 2.0
+    hi = scene.upper_arm_mm + scene.forearm_mm - 2.0
+    if not lo <= dist <= hi:
+        moved = scene.shoulder + reach * (np.clip(dist, lo, hi) / dist)
+        if ball_w is not None and ball_held:
+            ball_w = np.asarray(ball_w, float) + (moved - wrist_w)
+        wrist_w = moved
     elbow = arm_elbow(scene.shoulder, wrist_w, scene.upper_arm_mm, scene.forearm_mm,
                       hint=[-0.3, 0.3, -1.0])  # fmt: skip
     fdir = (wrist_w - elbow) / np.linalg.norm(wrist_w - elbow)
