@@ -42,7 +42,8 @@ class ArmModel:
 
 @dataclasses.dataclass(frozen=True)
 class ArmFit:
-    """Arm fit result, camera frame mm: ``shoulder``, ``elbow``, ``wrist`` (3,), unit axis
+    """Arm fit result, camera frame mm: ``shoulder`` (NaN when the upper arm was not seen),
+    ``elbow``, ``wrist`` (3,), unit axis
     directions ``lower_dir`` (elbow → wrist) and ``upper_dir`` (elbow → shoulder), inlier masks
     over the input points, ``share`` of inliers, ``straight`` (no bend seen), ``ok``."""
 
@@ -180,7 +181,7 @@ def fit_arm(
     *,
     model: ArmModel = ArmModel(),  # noqa: B008 - frozen dataclass
     batch: int = 256,
-    max_batches: int = 4,
+    max_batches: int = 2,
     score_points: int = 800,
     stop_share: float = 0.9,
     max_perp_deg: float = 15.0,
@@ -189,6 +190,7 @@ def fit_arm(
     min_points: int = 50,
     min_share: float = 0.15,
     shoulder=None,
+    previous: ArmFit | None = None,
     rng: np.random.Generator | None = None,
 ) -> ArmFit:
     """Fit the two-cylinder arm to points (N, 3) mm with normals (N, 3) (§2.3.2).
@@ -201,7 +203,8 @@ def fit_arm(
     :meth:`ArmFit.failed` (``ok`` False) with fewer than ``min_points`` points, no acceptable
     hypothesis, or fewer than ``min_points`` lower-arm inliers or ``min_share`` inliers.
     ``shoulder`` (3,) mm, when known (the last fit that saw the elbow bent), places the elbow
-    of a straight arm instead: L_U from the shoulder along the arm.
+    of a straight arm instead: L_U from the shoulder along the arm. ``previous`` (the last
+    frame's fit) is scored with the first batch of hypotheses.
     """
     X = np.asarray(points, np.float64)
     Nn = np.asarray(normals, np.float64)
@@ -223,11 +226,17 @@ def fit_arm(
     XL, XU = XL_all[sub], XU_all[sub]
     max_perp = np.sin(np.deg2rad(max_perp_deg))
     best_score, best = -1, None
-    for _ in range(max_batches):
+    for b in range(max_batches):
         tri = ids[rng.integers(0, len(ids), size=(batch, 3))]
         e, vl, vu, straight, valid = _hypotheses(
             Xm[tri], Nn[tri], h, model, max_perp, min_sep_mm, shoulder
         )
+        if b == 0 and previous is not None and previous.ok:  # last frame's fit competes too
+            e = np.vstack([e, previous.elbow])
+            vl = np.vstack([vl, previous.lower_dir])
+            vu = np.vstack([vu, previous.upper_dir])
+            straight = np.append(straight, previous.straight)
+            valid = np.append(valid, True)
         win = _in_window(e, vl, h, model, wrist_window_mm)
         # a straight arm placed from the shoulder does not depend on the hand point
         valid &= win | (straight & (shoulder is not None))
@@ -254,8 +263,10 @@ def fit_arm(
     share = float((inl_l | inl_u).sum()) / max(1, int(keep.sum()))
     if inl_l.sum() < min_points or share < min_share:
         return ArmFit.failed(N)
+    # the shoulder is only known when the upper arm was seen
+    seen_upper = inl_u.sum() >= min_points
     return ArmFit(
-        shoulder=e + model.upper_length_mm * vu,
+        shoulder=e + model.upper_length_mm * vu if seen_upper else np.full(3, np.nan),
         elbow=e,
         wrist=e + model.lower_length_mm * vl,
         lower_dir=vl,

@@ -65,7 +65,8 @@ class SegmentConfig:
     # arm (§2.3.2)
     arm: ArmModel = ArmModel()
     ransac_batch: int = 256
-    ransac_batches: int = 4
+    ransac_batches: int = 2
+    straight_from_shoulder: bool = False  # place a straight arm's elbow from the last shoulder
     # hand points (step 7)
     max_hand_mm: float = 230.0
     crop_size: int = DEFAULT_CROP_SIZE
@@ -103,7 +104,8 @@ class Segmenter:
     ``skin`` None means depth-only. The segmenter remembers the last table plane (a RANSAC
     candidate for the next frame), the last fitted palm centre, used as the hand point when
     the caller gives none (the hand-point rule of :mod:`.hand_points`), and the shoulder of the
-    last fit that saw the elbow bent, which places the elbow when the arm is straight.
+    last fit that saw the elbow bent, which can place the elbow of a straight arm
+    (``straight_from_shoulder``; off by default: one wrong bent fit would then be kept).
     """
 
     def __init__(
@@ -122,6 +124,7 @@ class Segmenter:
         self.plane: Plane | None = None
         self.last_hand_point: np.ndarray | None = None
         self.last_shoulder: np.ndarray | None = None
+        self.last_arm: ArmFit | None = None
         self._init_wrist: np.ndarray | None = None
         if init_keypoints is not None:
             self.set_init(init_keypoints)
@@ -278,7 +281,8 @@ class Segmenter:
         lap("normals")
         arm = fit_arm(
             pts[nok], normals[nok], hp, model=cfg.arm, batch=cfg.ransac_batch,
-            max_batches=cfg.ransac_batches, shoulder=self.last_shoulder, rng=self.rng,
+            max_batches=cfg.ransac_batches, rng=self.rng, previous=self.last_arm,
+            shoulder=self.last_shoulder if cfg.straight_from_shoulder else None,
         )  # fmt: skip
         if self._init_wrist is not None:
             arm = self._calibrate(arm, pts[nok], normals[nok], hp)
@@ -303,6 +307,7 @@ class Segmenter:
         )  # fmt: skip
         lap("observation")
         self.last_hand_point = next_hp
+        self.last_arm = arm if arm.ok else None
         if arm.ok and not arm.straight:
             self.last_shoulder = arm.shoulder
         return SegmentResult(

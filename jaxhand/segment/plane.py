@@ -124,12 +124,15 @@ def remove_plane(
     sample_size: int = 3000,
     rng: np.random.Generator | None = None,
     previous: Plane | None = None,
+    reuse_share: float = 0.2,
 ) -> PlaneFit:
     """Find the plane with the most inliers and label its pixels (§2.2.1).
 
     Depth (H, W) mm, 0 = no data. The plane's pixel mask is returned only when the inliers'
     surface area reaches ``min_area_mm2`` (default 0.05 m², larger than any hand); otherwise
     ``plane`` is None and the mask empty. The caller zeroes the masked depth and colour.
+    ``previous`` (the last frame's plane) is refit to its inliers without a RANSAC search when
+    they are still at least ``reuse_share`` of the sampled pixels.
     """
     depth_mm = np.asarray(depth_mm, np.float32)
     valid = depth_mm > 0
@@ -148,14 +151,20 @@ def remove_plane(
     r, c = np.divmod(flat, W)
     z = depth_mm[r, c].astype(float)
     pts = np.stack([(c - intr.cx) * z / intr.fx, (r - intr.cy) * z / intr.fy, z], axis=-1)
-    plane, _ = fit_plane_ransac(
-        pts,
-        threshold_mm=threshold_mm,
-        iterations=iterations,
-        sample_size=sample_size,
-        rng=rng,
-        extra=previous,
-    )
+    plane = None
+    if previous is not None:  # a static camera sees the same table: keep it while it holds
+        inl = np.abs(previous.distance(pts)) < threshold_mm
+        if inl.sum() >= reuse_share * len(pts) and inl.sum() >= 3:
+            plane = fit_plane(pts[inl])
+    if plane is None:
+        plane, _ = fit_plane_ransac(
+            pts,
+            threshold_mm=threshold_mm,
+            iterations=iterations,
+            sample_size=sample_size,
+            rng=rng,
+            extra=previous,
+        )
     if plane is None:
         return empty
     dist = plane_distance(depth_mm, intr, plane)

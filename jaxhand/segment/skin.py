@@ -14,6 +14,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from jaxhand.camera import Intrinsics
@@ -21,9 +22,16 @@ from jaxhand.camera import Intrinsics
 __all__ = ["SkinModel", "SkinTrainer", "chrominance", "patch_pixels"]
 
 
+# rows: Cb = B − Y and Cr = R − Y as weights of (R, G, B)
+_CBCR = np.array([[-0.299, -0.587, 0.886], [0.701, -0.587, -0.114]], np.float32)
+
+
 def chrominance(rgb) -> np.ndarray:
     """RGB (..., 3) (uint8 or float, 0..255) -> (Cb, Cr) (..., 2) float32 (§2.2.1)."""
-    c = np.asarray(rgb, np.float32)
+    c = np.asarray(rgb)
+    if c.ndim == 3 and c.shape[2] == 3 and c.dtype in (np.uint8, np.float32):
+        return cv2.transform(c.astype(np.float32, copy=False), _CBCR)  # one pass, (H, W, 2)
+    c = c.astype(np.float32)
     y = 0.299 * c[..., 0] + 0.587 * c[..., 1] + 0.114 * c[..., 2]
     return np.stack([c[..., 2] - y, c[..., 0] - y], axis=-1)
 
@@ -60,8 +68,15 @@ class SkinModel:
 
     def mahalanobis2(self, c) -> np.ndarray:
         """Squared Mahalanobis distance (...,) of chrominance vectors (..., 2)."""
-        d = np.asarray(c, np.float32) - self.mean.astype(np.float32)
-        P = np.linalg.inv(self.cov).astype(np.float32)
+        P = np.linalg.inv(self.cov)
+        c = np.asarray(c)
+        if c.ndim == 3 and c.shape[2] == 2 and c.dtype == np.float32:
+            Lt = np.linalg.cholesky(P).T  # P = L Lᵀ, m² = |Lᵀ (c − μ)|²
+            M = np.hstack([Lt, -(Lt @ self.mean)[:, None]]).astype(np.float32)
+            w = cv2.transform(c, M)
+            return w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1]
+        d = c.astype(np.float32) - self.mean.astype(np.float32)
+        P = P.astype(np.float32)
         return (
             P[0, 0] * d[..., 0] ** 2
             + 2 * P[0, 1] * d[..., 0] * d[..., 1]
