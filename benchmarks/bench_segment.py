@@ -74,8 +74,11 @@ def run_synth(path: Path, *, mode: str, color: bool, train: int, seed: int = 0) 
     el, wr = np.asarray(el), np.asarray(wr)
     fore = np.linalg.norm(gt_arm[:, 2] - gt_arm[:, 1], axis=1)
     rigid = np.abs(fore - np.median(fore)) < 2.0  # frames whose forearm has its own length
+    ious_a = np.asarray(ious)
     return {
         "frames": len(ious),
+        "iou_median_rigid": float(np.nanmedian(ious_a[rigid])) if rigid.any() else float("nan"),
+        "elbow_median_mm_rigid": float(np.nanmedian(el[rigid])) if rigid.any() else float("nan"),
         "iou_median": float(np.nanmedian(ious)),
         "iou_mean": float(np.nanmean(ious)),
         "iou_ge_0.9": float(np.mean(np.asarray(ious) >= 0.9)),

@@ -29,7 +29,7 @@ from jaxhand.segment.hand_points import (
     region_points,
 )
 from jaxhand.segment.normals import point_normals
-from jaxhand.segment.plane import Plane, remove_plane
+from jaxhand.segment.plane import Plane, plane_distance, remove_plane
 from jaxhand.segment.region import connected_region, nearest_pixel, propagate_patches
 from jaxhand.segment.skin import SkinModel, SkinTrainer, chrominance, patch_pixels
 
@@ -69,6 +69,7 @@ class SegmentConfig:
     straight_from_shoulder: bool = False  # place a straight arm's elbow from the last shoulder
     # hand points (step 7)
     max_hand_mm: float = 230.0
+    rescue_above_plane_mm: float = 4.0  # plane pixels this far above it, touching the hand
     crop_size: int = DEFAULT_CROP_SIZE
     min_hand_points: int = 20
 
@@ -222,6 +223,7 @@ class Segmenter:
             plane = self.plane = pf.plane
             if plane is None:
                 flags.append("no_plane")
+            raw_depth = depth
             depth = np.where(pf.mask, 0.0, depth).astype(np.float32)
             images["plane"] = pf.mask
         lap("plane")
@@ -297,6 +299,8 @@ class Segmenter:
             hand = hand_pixels(depth, region, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
             _, _, hpts = region_points(depth, hand, intr)
             next_hp = hpts.mean(axis=0) if len(hpts) else hp  # follow the hand's centroid
+        if plane is not None and cfg.rescue_above_plane_mm > 0 and hand.any():
+            hand = self._rescue(raw_depth, pf.mask, plane, hand, arm, hp)
         images["hand"] = hand
         n_hand = int(hand.sum())
         if n_hand < cfg.min_hand_points:
@@ -333,6 +337,35 @@ class Segmenter:
             arm = refit
             self.config = dataclasses.replace(self.config, arm=model)
         return arm
+
+    def _rescue(self, raw_depth, plane_mask, plane, hand, arm, hp):
+        """Give back to the hand the table-plane pixels connected to it that lie more than
+        ``rescue_above_plane_mm`` above the plane (fingers resting on the table)."""
+        cfg, intr = self.config, self.intrinsics
+        rows, cols = np.nonzero(hand)
+        pad = int(np.ceil(40.0 * intr.fx / max(float(raw_depth[rows, cols].min()), 1.0)))
+        a, b = max(0, rows.min() - pad), min(hand.shape[0], rows.max() + pad + 1)
+        c, e = max(0, cols.min() - pad), min(hand.shape[1], cols.max() + pad + 1)
+        win = (slice(a, b), slice(c, e))
+        wi = dataclasses.replace(intr, width=e - c, height=b - a, cx=intr.cx - c, cy=intr.cy - a)
+        pm = plane_mask[win]
+        dist = plane_distance(np.where(pm, raw_depth[win], 0.0).astype(np.float32), wi, plane)
+        cand = pm & (np.nan_to_num(dist, nan=-1.0) > cfg.rescue_above_plane_mm)
+        if not cand.any():
+            return hand
+        h = hand[win]
+        n, lab = cv2.connectedComponents((h | cand).view(np.uint8), connectivity=8)
+        keep = np.zeros(n, bool)
+        keep[np.unique(lab[h])] = True
+        keep[0] = False
+        add = np.zeros_like(hand)
+        add[win] = cand & keep[lab]
+        if arm.ok:
+            add = hand_pixels(raw_depth, add, intr, wrist=arm.wrist, lower_dir=arm.lower_dir,
+                              max_hand_mm=cfg.max_hand_mm)  # fmt: skip
+        else:
+            add = hand_pixels(raw_depth, add, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
+        return hand | add
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is
