@@ -99,34 +99,48 @@ class CollisionResult(eqx.Module):
 # ----------------------------------------------------------------------------- geometry
 
 
-def _safe_div(num, den):
-    ok = den > _EPS
-    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+def _recip(x, ok):
+    return jnp.where(ok, 1.0 / jnp.where(ok, x, 1.0), 0.0)
+
+
+def _gap2(r, d1, d2):
+    """Squared minimum distance between the segments p0 + s·d1 and q0 + t·d2 (s, t ∈ [0, 1]),
+    r = p0 − q0; each argument a tuple of 3 broadcastable component arrays.
+
+    Closest points by clamped parameters (Ericson, Real-Time Collision Detection, §5.1.9).
+    Terms of the segment directions alone (a, e, b, the reciprocals) keep their own, usually
+    small, shapes; the divisions are guarded for parallel and zero-length segments.
+    """
+
+    def dot(x, y):
+        return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+    a, e, b = dot(d1, d1), dot(d2, d2), dot(d1, d2)
+    c, f = dot(d1, r), dot(d2, r)
+    denom = a * e - b * b
+    inv_den = _recip(denom, denom > 1e-9 * a * e + _EPS)  # parallel: s = 0 (any s will do)
+    inv_a, inv_e = _recip(a, a > _EPS), _recip(e, e > _EPS)
+    s = jnp.clip((b * f - c * e) * inv_den, 0.0, 1.0)
+    t = (b * s + f) * inv_e
+    s_lo = jnp.clip(-c * inv_a, 0.0, 1.0)  # t = 0: the point of the first closest to q0
+    s_hi = jnp.clip((b - c) * inv_a, 0.0, 1.0)  # t = 1: closest to q1
+    s = jnp.where((t < 0) | (e <= _EPS), s_lo, jnp.where(t > 1, s_hi, s))
+    t = jnp.clip(t, 0.0, 1.0)
+    gap = [r[i] + s * d1[i] - t * d2[i] for i in range(3)]
+    return dot(gap, gap)
+
+
+def _split(x):
+    return tuple(x[..., i] for i in range(3))
 
 
 def segment_distance(p0, p1, q0, q1):
     """Minimum distance between segments [p0, p1] and [q0, q1] (…, 3), mm; broadcasts.
 
-    Closest points by clamped parameters (Ericson, Real-Time Collision Detection, §5.1.9),
-    guarded for parallel and zero-length segments (finite values and gradients).
+    Finite, with finite gradients, for parallel, touching and zero-length segments.
     """
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = jnp.sum(d1 * d1, -1)
-    e = jnp.sum(d2 * d2, -1)
-    b = jnp.sum(d1 * d2, -1)
-    c = jnp.sum(d1 * r, -1)
-    f = jnp.sum(d2 * r, -1)
-    denom = a * e - b * b
-    # parallel (denom ≈ 0): any s will do, take 0 (relative guard: a·e scales with lengths)
-    s = jnp.clip(_safe_div(b * f - c * e, denom), 0, 1)
-    s = jnp.where(denom > 1e-9 * a * e + _EPS, s, 0.0)
-    t = _safe_div(b * s + f, e)
-    s_lo = jnp.clip(_safe_div(-c, a), 0, 1)  # t = 0: the point of [p0, p1] closest to q0
-    s_hi = jnp.clip(_safe_div(b - c, a), 0, 1)  # t = 1: closest to q1
-    s = jnp.where((t < 0) | (e <= _EPS), s_lo, jnp.where(t > 1, s_hi, s))
-    t = jnp.clip(t, 0, 1)
-    gap = (p0 + s[..., None] * d1) - (q0 + t[..., None] * d2)
-    return jnp.sqrt(jnp.maximum(jnp.sum(gap * gap, -1), _EPS * _EPS))
+    g2 = _gap2(_split(p0 - q0), _split(p1 - p0), _split(q1 - q0))
+    return jnp.sqrt(jnp.maximum(g2, _EPS * _EPS))
 
 
 def link_segments(centre, axis, parts, shape: H.HandShape):
@@ -155,14 +169,17 @@ def struct_tables(hyps, shape: H.HandShape, config: CollisionConfig = CollisionC
     d_k+1, p_k+1]: 0 where distal links k and k + 1 do not cross, −penalty where they do."""
     parts = H.DISTAL_PARTS
     c = jnp.asarray(hyps.centre)[parts]  # (5, D, P, 3)
-    v = jnp.broadcast_to(jnp.asarray(hyps.direction)[parts][:, :, None], c.shape)
+    v = jnp.asarray(hyps.direction)[parts][:, :, None]  # (5, D, 1, 3)
     p0, p1 = link_segments(c, v, parts, shape)  # (5, D, P, 3)
-    a0, a1 = p0[:4, :, :, None, None], p1[:4, :, :, None, None]
-    b0, b1 = p0[1:, None, None], p1[1:, None, None]
-    dist = segment_distance(a0, a1, b0, b1)  # (4, D, P, D, P)
+    # components first, one parent/child pair of hypotheses per entry of (4, D, P, D, P)
+    p0 = jnp.moveaxis(p0, -1, 0)
+    d = jnp.moveaxis((p1 - p0.transpose(1, 2, 3, 0))[:, :, :1], -1, 0)  # (3, 5, D, 1) core axes
+    r = tuple(p0[i][:4, :, :, None, None] - p0[i][1:, None, None] for i in range(3))
+    d1 = tuple(d[i][:4, :, :, None, None] for i in range(3))
+    d2 = tuple(d[i][1:, None, None] for i in range(3))
     limit = shape.radii[parts[:4]] + shape.radii[parts[1:]] + config.margin_mm
-    limit = limit[:, None, None, None, None]
-    return jnp.where(dist < limit, -config.penalty, 0.0).astype(jnp.float32)
+    cross = _gap2(r, d1, d2) < jnp.square(limit)[:, None, None, None, None]
+    return jnp.where(cross, -config.penalty, 0.0).astype(jnp.float32)
 
 
 # ----------------------------------------------------------------------------- the pass
