@@ -102,3 +102,16 @@ def test_bad_input_is_flagged_not_raised():
     assert not r.ok and "error" in r.flags and "intrinsics" in r.error
     far = seg.segment(_frame(s), hand_point=s["palm"] + [0.0, 0.0, 1500.0])
     assert not far.ok and {"no_skin", "no_region"} & set(far.flags)
+
+
+def test_hand_resting_on_the_table_is_kept():
+    """A hand whose lower side is within the plane threshold of the table: the pixels that the
+    plane removal takes are given back where they touch the hand above the plane."""
+    s = seated_scene(distance=1300.0, palm_height=8.0)  # palm half-thickness is 16 mm
+    f = _frame(s)
+    r = Segmenter(KINECT_V1, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    assert (r.images["plane"] & s["hand"]).sum() > 50  # the plane did take hand pixels
+    cfg = SegmentConfig(rescue_above_plane_mm=0.0)
+    r0 = Segmenter(KINECT_V1, config=cfg, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    assert _iou(r.hand_mask, s["hand"]) > _iou(r0.hand_mask, s["hand"]) + 0.01
+    assert _iou(r.hand_mask, s["hand"]) > 0.95

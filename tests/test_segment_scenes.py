@@ -137,7 +137,9 @@ def skin_rgb(mask_shape, rng, mean=SKIN_CBCR, cov=SKIN_COV, luma=(90.0, 170.0)) 
     return np.clip(np.rint(np.stack([R, G, B], -1)), 0, 255).astype(np.uint8)
 
 
-def seated_scene(intr: Intrinsics = KINECT_V1, *, distance: float = 1300.0, seed: int = 0):
+def seated_scene(
+    intr: Intrinsics = KINECT_V1, *, distance: float = 1300.0, seed: int = 0, palm_height=None
+):
     """A table seen from above (skin-coloured wood), an arm resting on it with the elbow bent,
     the hand (a flat ellipsoid) raised just above the table, a face behind. Returns a dict:
     ``depth`` (H, W) float32 mm (1 mm steps), ``color`` uint8 RGB, ``hand`` mask (pixels of
@@ -158,6 +160,8 @@ def seated_scene(intr: Intrinsics = KINECT_V1, *, distance: float = 1300.0, seed
     upper = hit_capsule(R, elbow, shoulder, 45.0)
     v = (wrist - elbow) / np.linalg.norm(wrist - elbow)
     palm = wrist + 45.0 * v + 10.0 * up
+    if palm_height is not None:  # the palm's centre this high above the table (mm)
+        palm = palm + (palm_height - (palm - p0) @ up) * up
     rot = np.stack([v, np.cross(up, v), up], axis=1)
     hand = hit_ellipsoid(R, palm, rot, [75.0, 45.0, 16.0])
     face = hit_sphere(R, shoulder + 300.0 * fwd + 150 * up - 200 * right, 100.0)
