@@ -203,3 +203,13 @@ def test_max_sum_handles_bad_evidence():
     res = max_sum(jnp.asarray(lp, jnp.float32), tables)
     assert np.all(np.isfinite(np.asarray(res.belief)))
     assert np.all(np.asarray(res.best) >= 4) and int(res.best[3]) != 4
+
+
+def test_max_sum_compiles_once_across_frames():
+    """New evidence and tables of the same configuration reuse one executable."""
+    f = jax.jit(belief.max_sum)
+    for seed in range(3):
+        rng = np.random.default_rng(20 + seed)
+        tables = random_tables(rng, 2, 2, 2)
+        f(jnp.asarray(rng.normal(size=(16, 8)), jnp.float32), tables)
+    assert f._cache_size() == 1
