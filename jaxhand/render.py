@@ -50,7 +50,11 @@ __all__ = [
     "FINGER_TIP",
     "PatchRender",
     "bound_radius",
+    "finger_depth",
+    "palm_depth",
     "patch_grid",
+    "patch_plane",
+    "projected_extent",
     "patch_rays",
     "patch_stride",
     "ray_cylinder",
@@ -64,33 +68,53 @@ __all__ = [
 
 BIG = 1e9
 """Finite stand-in for ±∞ inside ray intervals (keeps gradients free of inf·0)."""
-_EPS_A = 1e-10
+_EPS_A = 1e-7
 _REL_EPS_DISC = 1e-8
 FINGER_TIP = np.isin(np.arange(1, 16), H.DISTAL_PARTS)
 """(15,) bool: which of the finger parts 1..15 are distal (rendered with a fingertip cap)."""
 
 
 # ----------------------------------------------------------------------------- one ray
+#
+# A ray is given by its point (x, y) on the image plane z = 1: v = (x, y, 1), and t is the depth.
+# The private kernels take x and y as arrays that broadcast against each other, and vectors
+# component-first (a[0], a[1], a[2], each broadcasting too), so that the same code renders one
+# ray of one primitive (scalars) or a separable pixel grid of a batch of primitives. Everything
+# that depends on the ray is a linear form w·v = w₀x + w₁y + w₂ of per-primitive vectors w;
+# the rest is computed once per primitive.
 
 
-def _safe_sqrt(x, eps):
-    return jnp.sqrt(jnp.where(x > eps, x, eps))
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    )
+
+
+def _lin(w, x, y):
+    """w·(x, y, 1) for the ray through (x, y) on z = 1."""
+    return w[0] * x + w[1] * y + w[2]
 
 
 def _roots(A, B, disc, eps):
-    """Interval [t0, t1] of A t² + 2B t + C ≤ 0 given disc = B² − AC; hit where disc > 0."""
+    """Interval [t0, t1] of A t² + 2B t + C ≤ 0 given disc = B² − AC; ok where disc > 0."""
     ok = (disc > 0) & (A > _EPS_A)
-    A_s = jnp.where(A > _EPS_A, A, 1.0)
-    sq = _safe_sqrt(disc, eps)
-    return (-B - sq) / A_s, (-B + sq) / A_s, ok
+    inv = 1.0 / jnp.where(A > _EPS_A, A, 1.0)
+    sq = jnp.sqrt(jnp.where(disc > eps, disc, eps))
+    return (-B - sq) * inv, (-B + sq) * inv, ok
 
 
-def _slab(o_x, d_x, half_length):
-    """Interval of t with |o_x + t d_x| ≤ half_length (the two end planes)."""
-    par = jnp.abs(d_x) <= _EPS_A
-    d_s = jnp.where(par, 1.0, d_x)
-    ta, tb = (-half_length - o_x) / d_s, (half_length - o_x) / d_s
-    inside = jnp.abs(o_x) <= half_length
+def _slab(s0, ds, lo, hi):
+    """Interval of t with lo ≤ s0 + t·ds ≤ hi (the two end planes of an axial coordinate s)."""
+    par = jnp.abs(ds) <= _EPS_A
+    inv = 1.0 / jnp.where(par, 1.0, ds)
+    ta, tb = (lo - s0) * inv, (hi - s0) * inv
+    inside = (s0 >= lo) & (s0 <= hi)
     t0 = jnp.where(par, jnp.where(inside, -BIG, BIG), jnp.minimum(ta, tb))
     t1 = jnp.where(par, jnp.where(inside, BIG, -BIG), jnp.maximum(ta, tb))
     return t0, t1
@@ -102,52 +126,114 @@ def _entry(t0, t1, ok):
     return jnp.where(hit, t0, jnp.inf)
 
 
-def _cylinder_interval(ray, centre, axis, radius, half_length):
-    o = -centre
-    o_a, d_a = o @ axis, ray @ axis
-    o_p, d_p = o - o_a * axis, ray - d_a * axis
-    A = d_p @ d_p
-    B = o_p @ d_p
-    cross = o @ jnp.cross(ray, axis)
+def _tube(x, y, vv, centre, axis, radius):
+    """Infinite solid cylinder about the line centre + s·axis: (t0, t1, ok) and the ray's axial
+    coordinate s(t) = s0 + t·ds relative to the centre."""
+    o = (-centre[0], -centre[1], -centre[2])
+    o_a = _dot(o, axis)
+    w = _cross(axis, o)  # o·(v × a) = v·(a × o)
+    o_p = tuple(o[k] - o_a * axis[k] for k in range(3))  # o⊥, so that o⊥·v⊥ = o⊥·v
+    d_a = _lin(axis, x, y)
+    # |v − (v·a)a|² componentwise: vv − d_a² cancels when the ray is nearly along the axis
+    p0, p1, p2 = x - d_a * axis[0], y - d_a * axis[1], 1.0 - d_a * axis[2]
+    A = p0 * p0 + p1 * p1 + p2 * p2
+    B = _lin(o_p, x, y)
+    cr = _lin(w, x, y)
     r2 = radius * radius
-    disc = A * r2 - cross * cross
-    q0, q1, ok = _roots(A, B, disc, _REL_EPS_DISC * r2)
+    q0, q1, ok = _roots(A, B, A * r2 - cr * cr, _REL_EPS_DISC * r2)
     par = A <= _EPS_A
-    inside = o_p @ o_p <= r2
+    inside = _dot(o_p, o_p) <= r2  # a ray along the axis: is the camera within ρ of it?
     q0 = jnp.where(par, jnp.where(inside, -BIG, BIG), q0)
     q1 = jnp.where(par, jnp.where(inside, BIG, -BIG), q1)
     ok = jnp.where(par, inside, ok)
-    s0, s1 = _slab(o_a, d_a, half_length)
-    return jnp.maximum(q0, s0), jnp.minimum(q1, s1), ok
+    return q0, q1, ok, o_a, d_a
+
+
+def _cylinder(x, y, vv, centre, axis, radius, lo, hi):
+    """Depth into the solid cylinder between the axial planes s = lo and s = hi."""
+    q0, q1, ok, s0, ds = _tube(x, y, vv, centre, axis, radius)
+    p0, p1 = _slab(s0, ds, lo, hi)
+    return _entry(jnp.maximum(q0, p0), jnp.minimum(q1, p1), ok)
+
+
+def _sphere(x, y, vv, centre, radius):
+    o = (-centre[0], -centre[1], -centre[2])
+    B = _lin(o, x, y)
+    c0, c1, c2 = o[1] - o[2] * y, o[2] * x - o[0], o[0] * y - o[1] * x  # o × v
+    r2 = radius * radius
+    disc = vv * r2 - (c0 * c0 + c1 * c1 + c2 * c2)
+    return _entry(*_roots(vv, B, disc, _REL_EPS_DISC * r2))
+
+
+def _fingertip(x, y, vv, centre, axis, radius, length, extension=None):
+    """Distal phalanx: cylinder over s ∈ [−L/2, L/2 − ρ] capped by the ball of radius ρ at
+    s = L/2 − ρ. With ``extension`` e also the model e longer (same proximal end), sharing the
+    cylinder's roots: returns (depth, extended depth)."""
+    q0, q1, ok, s0, ds = _tube(x, y, vv, centre, axis, radius)
+    lo, hi = -0.5 * length, 0.5 * length - radius
+
+    def one(hi):
+        p0, p1 = _slab(s0, ds, lo, hi)
+        cyl = _entry(jnp.maximum(q0, p0), jnp.minimum(q1, p1), ok)
+        cap = tuple(centre[k] + hi * axis[k] for k in range(3))
+        return jnp.minimum(cyl, _sphere(x, y, vv, cap, radius))
+
+    return one(hi) if extension is None else (one(hi), one(hi + extension))
+
+
+def _palm(x, y, vv, centre, rotation, axes, half_length):
+    """Ellipsoid (semi-axes ``axes`` in the frame ``rotation``, R[i][j]) cut by x_local = ±h."""
+    # scaled local coordinates p_s[k] = M[k]·p with M[k] = R[:, k] / axes[k]
+    M = [tuple(rotation[i][k] / axes[k] for i in range(3)) for k in range(3)]
+    o_s = [-_dot(M[k], centre) for k in range(3)]
+    # o_s × (M v) is linear in v: rows N[k]
+    N = [
+        tuple(o_s[1] * M[2][i] - o_s[2] * M[1][i] for i in range(3)),
+        tuple(o_s[2] * M[0][i] - o_s[0] * M[2][i] for i in range(3)),
+        tuple(o_s[0] * M[1][i] - o_s[1] * M[0][i] for i in range(3)),
+    ]
+    d = [_lin(M[k], x, y) for k in range(3)]
+    c = [_lin(N[k], x, y) for k in range(3)]
+    A = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    B = o_s[0] * d[0] + o_s[1] * d[1] + o_s[2] * d[2]
+    disc = A - (c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    q0, q1, ok = _roots(A, B, disc, _REL_EPS_DISC)
+    a0 = axes[0]
+    p0, p1 = _slab(o_s[0] * a0, d[0] * a0, -half_length, half_length)
+    return _entry(jnp.maximum(q0, p0), jnp.minimum(q1, p1), ok)
+
+
+def _plane_xy(ray):
+    """(x, y, |v|²) of a ray (3,) scaled to z = 1; rays with z ≤ 0 are sent far off (miss)."""
+    ray = jnp.asarray(ray)
+    z = ray[2]
+    front = z > 0
+    zs = jnp.where(front, z, 1.0)
+    x = jnp.where(front, ray[0] / zs, BIG)
+    y = jnp.where(front, ray[1] / zs, BIG)
+    return x, y, x * x + y * y + 1.0
 
 
 def ray_cylinder(ray, centre, axis, radius, half_length):
-    """Depth (mm) where ray 0 + t·v first enters the solid cylinder |x − c|_⊥a ≤ ρ, |(x − c)·a|
-    ≤ half_length; inf on a miss. ray (3,) with z = 1, centre (3,) mm, axis (3,) unit."""
-    return _entry(*_cylinder_interval(ray, centre, axis, radius, half_length))
-
-
-def _sphere_interval(ray, centre, radius):
-    o = -centre
-    A = ray @ ray
-    B = o @ ray
-    c = jnp.cross(o, ray)
-    r2 = radius * radius
-    disc = A * r2 - c @ c
-    return _roots(A, B, disc, _REL_EPS_DISC * r2)
+    """Depth (mm) where the ray 0 + t·v first enters the solid cylinder of radius ρ about
+    centre + s·axis, |s| ≤ half_length; inf on a miss. ray (3,) (depth = t for z = 1),
+    centre (3,) mm, axis (3,) unit."""
+    x, y, vv = _plane_xy(ray)
+    return _cylinder(x, y, vv, centre, axis, radius, -half_length, half_length)
 
 
 def ray_sphere(ray, centre, radius):
     """Depth (mm) of the first hit of the ray with the ball |x − c| ≤ ρ; inf on a miss."""
-    return _entry(*_sphere_interval(ray, centre, radius))
+    x, y, vv = _plane_xy(ray)
+    return _sphere(x, y, vv, centre, radius)
 
 
 def ray_fingertip(ray, centre, axis, radius, length):
-    """Depth of a distal phalanx: cylinder over [−L/2, L/2 − ρ] along the axis from the centre,
-    capped by the ball of radius ρ at L/2 − ρ (the hemispherical tip); inf on a miss."""
-    cyl = ray_cylinder(ray, centre - 0.5 * radius * axis, axis, radius, 0.5 * (length - radius))
-    cap = ray_sphere(ray, centre + (0.5 * length - radius) * axis, radius)
-    return jnp.minimum(cyl, cap)
+    """Depth of a distal phalanx of length L centred on ``centre``: cylinder over
+    [−L/2, L/2 − ρ] along the axis, capped by the ball of radius ρ at L/2 − ρ (the hemispherical
+    tip); inf on a miss."""
+    x, y, vv = _plane_xy(ray)
+    return _fingertip(x, y, vv, centre, axis, radius, length)
 
 
 def ray_finger(ray, centre, axis, radius, length, tip: bool):
@@ -160,38 +246,41 @@ def ray_finger(ray, centre, axis, radius, length, tip: bool):
 def ray_palm(ray, centre, rotation, axes, half_length):
     """Depth of the palm: ellipsoid with semi-axes ``axes`` (3,) in the frame ``rotation``,
     truncated by the planes x = ±half_length of that frame; inf on a miss."""
-    o_l = -(centre @ rotation)
-    d_l = ray @ rotation
-    o_s, d_s = o_l / axes, d_l / axes
-    A = d_s @ d_s
-    B = o_s @ d_s
-    c = jnp.cross(o_s, d_s)
-    disc = A - c @ c
-    q0, q1, ok = _roots(A, B, disc, _REL_EPS_DISC)
-    s0, s1 = _slab(o_l[0], d_l[0], half_length)
-    return _entry(jnp.maximum(q0, s0), jnp.minimum(q1, s1), ok)
+    x, y, vv = _plane_xy(ray)
+    return _palm(x, y, vv, centre, rotation, axes, half_length)
 
 
 # ----------------------------------------------------------------------------- patches
 
 
 def bound_radius(shape: H.HandShape, tip_extension_mm: float = 0.0) -> jax.Array:
-    """(16,) radius (mm) of a ball about each part's centre that contains the part (and, for
-    distal parts, the tip extended by ``tip_extension_mm``, §2.6.4)."""
+    """(16,) radius (mm) of the smallest ball about each part's centre that contains the part:
+    a cylinder's rim corner √((L/2)² + ρ²); a distal part's tip L/2 (+ ``tip_extension_mm``,
+    §2.6.4) if farther; the truncated palm's farthest point √(b² + h²·(1 − b²/a²)), h = L/2,
+    a the x semi-axis and b the larger of the other two."""
     L, r = shape.lengths, shape.radii
-    ext = jnp.where(jnp.isin(jnp.arange(16), H.DISTAL_PARTS), tip_extension_mm, 0.0)
-    fingers = jnp.sqrt((0.5 * L + ext) ** 2 + r**2)
-    h = jnp.minimum(0.5 * L[0], shape.palm_axes[0])
-    palm = jnp.sqrt(h**2 + shape.palm_axes[1] ** 2 + shape.palm_axes[2] ** 2)
+    rim = jnp.sqrt((0.5 * L) ** 2 + r**2)
+    tip = jnp.isin(jnp.arange(16), H.DISTAL_PARTS)
+    fingers = jnp.where(tip, jnp.maximum(rim, 0.5 * L + tip_extension_mm), rim)
+    a, b = shape.palm_axes[0], jnp.maximum(shape.palm_axes[1], shape.palm_axes[2])
+    h = jnp.minimum(0.5 * L[0], a)
+    palm = jnp.sqrt(b**2 + h**2 * jnp.maximum(1.0 - (b / a) ** 2, 0.0))
     return fingers.at[0].set(palm)
 
 
-def patch_stride(depth_mm, bound_mm, size: int, intr: Intrinsics, max_stride: int = 8):
-    """Integer pixel stride so that a ``size``-pixel grid spans the projection 2f·b/(z − b) of a
-    ball of radius b at depth z (z − b floored at 50 mm); 1 when the part fits. int32, no grad."""
-    depth_mm, bound_mm = jax.lax.stop_gradient((depth_mm, bound_mm))
+def projected_extent(depth_mm, bound_mm, intr: Intrinsics):
+    """Pixels a patch needs to hold a ball of radius b at depth z: its projected diameter
+    2f·b/(z − b) (z − b floored at 50 mm), 5 % more for the stretch of off-axis projections and
+    2 pixels for the rounding of the patch's centre."""
     f = max(intr.fx, intr.fy)
-    extent = 2.0 * f * bound_mm / jnp.maximum(depth_mm - bound_mm, 50.0)
+    return 1.05 * 2.0 * f * bound_mm / jnp.maximum(depth_mm - bound_mm, 50.0) + 2.0
+
+
+def patch_stride(depth_mm, bound_mm, size: int, intr: Intrinsics, max_stride: int = 8):
+    """Integer pixel stride so that a ``size``-pixel grid spans :func:`projected_extent`; 1 when
+    the part fits, at most ``max_stride``. int32, no gradient."""
+    depth_mm, bound_mm = jax.lax.stop_gradient((depth_mm, bound_mm))
+    extent = projected_extent(depth_mm, bound_mm, intr)
     return jnp.clip(jnp.ceil(extent / size), 1, max_stride).astype(jnp.int32)
 
 
@@ -218,6 +307,32 @@ def patch_rays(rows, cols, origin, intr: Intrinsics):
     return pixel_rays_jax(u, v, intr)
 
 
+def patch_plane(rows, cols, origin, intr: Intrinsics):
+    """The patch's rays in separable form: x (1, K) and y (K, 1) on the image plane z = 1 (the
+    rays are (x_j, y_i, 1)) and |v|² (K, K). Input of :func:`finger_depth`, :func:`palm_depth`."""
+    x = ((cols + origin[0]).astype(jnp.float32) - intr.cx) / intr.fx
+    y = ((rows + origin[1]).astype(jnp.float32) - intr.cy) / intr.fy
+    x, y = x[None, :], y[:, None]
+    return x, y, x * x + y * y + 1.0
+
+
+def finger_depth(plane, centre, axis, radius, length, tip: bool, extension=None):
+    """(K, K) depth of a finger part over a separable patch ``plane`` (:func:`patch_plane`),
+    inf on a miss: :func:`ray_finger` for every pixel, with the per-part work done once. For a
+    tip with ``extension`` e, returns (depth, depth of the model e longer) (§2.6.4)."""
+    x, y, vv = plane
+    if tip:
+        return _fingertip(x, y, vv, centre, axis, radius, length, extension)
+    h = 0.5 * length
+    return _cylinder(x, y, vv, centre, axis, radius, -h, h)
+
+
+def palm_depth(plane, centre, rotation, axes, half_length):
+    """(K, K) depth of the palm over a separable patch: :func:`ray_palm` for every pixel."""
+    x, y, vv = plane
+    return _palm(x, y, vv, centre, rotation, axes, half_length)
+
+
 class PatchRender(eqx.Module):
     """Rendered patches: ``depth`` (…, K, K) mm with 0 where the model is not hit, and the crop
     ``rows`` (…, K), ``cols`` (…, K) int32 of the patch pixels."""
@@ -233,9 +348,9 @@ def _depth_or_zero(d):
 
 def _finger_patch(centre, axis, radius, length, stride, *, origin, intr, size, tip):
     rows, cols = patch_grid(centre, stride, size, origin, intr)
-    rays = patch_rays(rows, cols, origin, intr)
-    kern = jax.vmap(jax.vmap(lambda r: ray_finger(r, centre, axis, radius, length, tip)))
-    return PatchRender(_depth_or_zero(kern(rays)), rows, cols)
+    plane = patch_plane(rows, cols, origin, intr)
+    depth = finger_depth(plane, centre, axis, radius, length, tip)
+    return PatchRender(_depth_or_zero(depth), rows, cols)
 
 
 def render_fingers(
@@ -275,9 +390,8 @@ def render_fingers(
 
 def _palm_patch(centre, rotation, axes, half_length, stride, *, origin, intr, size):
     rows, cols = patch_grid(centre, stride, size, origin, intr)
-    rays = patch_rays(rows, cols, origin, intr)
-    kern = jax.vmap(jax.vmap(lambda r: ray_palm(r, centre, rotation, axes, half_length)))
-    return PatchRender(_depth_or_zero(kern(rays)), rows, cols)
+    depth = palm_depth(patch_plane(rows, cols, origin, intr), centre, rotation, axes, half_length)
+    return PatchRender(_depth_or_zero(depth), rows, cols)
 
 
 def render_palm(

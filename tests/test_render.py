@@ -329,11 +329,33 @@ def test_palm_patches_depend_on_twist(scene):
 
 
 def test_patch_stride_covers_the_part():
-    b = R.bound_radius(SHAPE, 10.0)
-    s_far = np.asarray(R.patch_stride(jnp.full(16, 1200.0), b, 26, KINECT_V1))
-    s_near = np.asarray(R.patch_stride(jnp.full(16, 500.0), b, 26, KINECT_V1))
-    assert np.all(s_far[1:] == 1) and np.all(s_near >= s_far)
-    f = KINECT_V1.fx
+    b = np.asarray(R.bound_radius(SHAPE, 10.0))
+    s_far = np.asarray(R.patch_stride(jnp.full(16, 1200.0), b, 28, KINECT_V1))
+    s_near = np.asarray(R.patch_stride(jnp.full(16, 500.0), b, 28, KINECT_V1))
+    assert np.all(s_far[1:] == 1) and np.all(s_near >= s_far) and np.any(s_near > 1)
     for z, s in ((1200.0, s_far), (500.0, s_near)):
-        extent = 2 * f * np.asarray(b) / (z - np.asarray(b))
-        assert np.all((s * 26 >= extent) | (s == 8))
+        diameter = 2 * KINECT_V1.fx * b / (z - b)  # projected bounding ball, on axis
+        assert np.all(s * 28 >= diameter)
+
+
+def test_bound_radius_contains_the_part():
+    """Every surface point of each part (sampled) lies within its bounding radius, and the
+    radius is attained (tight)."""
+    rng = np.random.default_rng(1)
+    b = np.asarray(R.bound_radius(SHAPE, 10.0))
+    L, rho = np.asarray(SHAPE.lengths), np.asarray(SHAPE.radii)
+    for k in range(1, 16):
+        s = rng.uniform(-L[k] / 2, L[k] / 2, 4000)
+        ang = rng.uniform(0, 2 * np.pi, 4000)
+        far = np.sqrt(s**2 + rho[k] ** 2)
+        if k in H.DISTAL_PARTS:
+            far = np.maximum(far, L[k] / 2 + 10.0)  # extended tip point
+        assert far.max() <= b[k] + 1e-4
+        assert far.max() >= b[k] - 0.5
+        del ang
+    a = np.asarray(SHAPE.palm_axes)
+    h = L[0] / 2
+    u = rng.normal(size=(20000, 3))
+    p = u / np.linalg.norm(u, axis=1, keepdims=True) * a
+    p = p[np.abs(p[:, 0]) <= h]
+    assert np.linalg.norm(p, axis=1).max() <= b[0] + 1e-4

@@ -1,0 +1,337 @@
+"""Evidence Φ of every hypothesis: how well its rendered model fits the depth data (§2.6.3–2.6.4).
+
+For one hypothesis the model patch M (``render``) is compared with the data patch D of the
+``HandObservation`` crop over the model's pixels {M ≠ 0}:
+
+* where the data has depth, δ = |M − D| (the thesis writes M − D and calls δ a distance; the
+  absolute value keeps errors of opposite sign from cancelling in the mean);
+* where it has none, eq. 2.12: δ = √((i − m)² + (j − n)² + w·(M − D_mn)²) with (m, n) the nearest
+  data pixel (``obs.nearest``), i, j in crop pixels, w = 1 for fingers and 0.5 for the palm;
+  pixels of a patch that fall outside the crop use the nearest data pixel of the closest crop
+  pixel (their distance is then an upper bound of the true one);
+* eq. 2.13: log φ = −(δ̄/σ)², σ = √8, δ̄ the mean of δ over the model's pixels;
+* distal parts, §2.6.4: the tip is also rendered ``tip_extension_mm`` longer; ε is the share of
+  the extension's pixels (hit by the longer model only) whose data lies within
+  ``tip_inlier_mm`` of it, and log φ −= (ε/σ_ε)², σ_ε = 0.8;
+* optional (``occlusion=True``), §5.3: a model pixel is occluded when the data lies more than
+  ``occlusion_margin_mm`` in front of it; δ̄ is then the mean over the unoccluded model pixels
+  and log φ = −α(δ̄/σ)², α the unoccluded share (0 when the part is wholly occluded).
+
+A hypothesis whose patch has no model pixel at all (behind the camera, degenerate) gets
+δ̄ = ``empty_delta_mm`` (default 50 mm, log φ ≈ −312): finite, and as bad as a model lying far
+from any data. A frame without data (``obs.ok`` False) gives log φ = 0 for every hypothesis:
+the evidence is ignored, as the thesis did for its frame 531.
+
+Returned log-evidence is max-normalised per part so that the best hypothesis has 0 (§2.5.1;
+``normalize=False`` gives the raw −(δ̄/σ)² − (ε/σ_ε)²).
+
+Twist sharing (§2.6.8): finger evidence is computed once per (part, direction, position) and
+broadcast over the twists; the palm (not rotationally symmetric) per (direction, twist,
+position). The data patch of position p is gathered once and shared by all directions (the
+patch is placed at the projection of ``centre[:, 0, p]``; our generator's centres do not depend
+on the direction). Only the hit masks are discrete: the evidence is differentiable in the
+model depths, and ``jax.grad`` with respect to a pose is finite everywhere (misses, grazing
+rays, parallel rays, empty patches); see ``pose_log_evidence``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxhand import hand as H
+from jaxhand import render as R
+from jaxhand.camera import KINECT_V1, Intrinsics
+from jaxhand.hypotheses import Hypotheses
+from jaxhand.observation import HandObservation
+
+__all__ = [
+    "EvidenceConfig",
+    "FactoredEvidence",
+    "log_evidence",
+    "log_evidence_factored",
+    "pose_log_evidence",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class EvidenceConfig:
+    """Parameters of the evidence (hashable, static for ``jit``). Lengths in mm, patches in px.
+
+    ``finger_patch`` (15 sides, parts 1..15) / ``palm_patch``: side K of each part's square
+    patch grid; the defaults are :meth:`for_distance` at 1.2 m for the default hand on a Kinect
+    v1 (fingers at stride 1, the palm at stride 2). Nearer hands get a larger stride
+    automatically (at most ``max_stride``), so the patch always covers the part. Parts of a
+    level with equal sides are evaluated together (one vmapped kernel per distinct size).
+    """
+
+    sigma: float = math.sqrt(8.0)
+    sigma_tip: float = 0.8
+    weight: float = 1.0
+    palm_weight: float = 0.5
+    finger_patch: tuple[int, ...] = (28, 22, 26, 28, 18, 20, 28, 20, 22, 26, 20, 22, 22, 14, 20)
+    palm_patch: int = 26
+    max_stride: int = 8
+    tip_extension_mm: float = 10.0
+    tip_inlier_mm: float = 10.0
+    occlusion: bool = False
+    occlusion_margin_mm: float = 20.0
+    empty_delta_mm: float = 50.0
+    normalize: bool = True
+
+    def __post_init__(self) -> None:
+        if len(self.finger_patch) != 15:
+            raise ValueError(f"finger_patch needs 15 sizes (parts 1..15), got {self.finger_patch}")
+        if min(self.finger_patch) < 1 or self.palm_patch < 1 or self.max_stride < 1:
+            raise ValueError("patch sizes and max_stride must be positive")
+        if not (self.sigma > 0 and self.sigma_tip > 0):
+            raise ValueError("sigma and sigma_tip must be positive")
+
+    @classmethod
+    def for_distance(
+        cls,
+        distance_mm: float,
+        *,
+        shape: H.HandShape | None = None,
+        intrinsics: Intrinsics = KINECT_V1,
+        palm_stride: int = 2,
+        **kwargs,
+    ) -> EvidenceConfig:
+        """Patch sides from each part's projected bounding ball at ``distance_mm``
+        (``render.projected_extent``), rounded up to even: fingers at stride 1, the palm at
+        ``palm_stride``."""
+        shape = H.HandShape.default() if shape is None else shape
+        ext = kwargs.get("tip_extension_mm", cls.tip_extension_mm)
+        b = np.asarray(R.bound_radius(shape, ext))
+        extent = np.asarray(R.projected_extent(distance_mm, b, intrinsics))
+        fingers = tuple(int(2 * np.ceil(e / 2)) for e in extent[1:])
+        palm = int(2 * np.ceil(extent[0] / palm_stride / 2))
+        return cls(finger_patch=fingers, palm_patch=palm, **kwargs)
+
+
+class FactoredEvidence(eqx.Module):
+    """Log-evidence at factored shape: ``fingers`` (15, D, P) for parts 1..15 (shared by all
+    twists), ``palm`` (D, T, P)."""
+
+    fingers: jax.Array
+    palm: jax.Array
+
+    def full(self) -> jax.Array:
+        """(16, N) with n = (d·T + t)·P + p."""
+        D, T, P = self.palm.shape
+        f = jnp.broadcast_to(self.fingers[:, :, None, :], (15, D, T, P)).reshape(15, D * T * P)
+        return jnp.concatenate([self.palm.reshape(1, D * T * P), f], axis=0)
+
+
+# ----------------------------------------------------------------------------- data patches
+
+
+class _Frame(eqx.Module):
+    """Per-frame lookup table: (S·S, 4) [depth, nearest row, nearest col, nearest depth]."""
+
+    table: jax.Array
+    origin: jax.Array
+    size: int = eqx.field(static=True)
+
+
+def _frame(obs: HandObservation) -> _Frame:
+    S = obs.depth.shape[0]
+    near = obs.nearest.astype(jnp.int32)
+    near_depth = obs.depth[near[..., 0], near[..., 1]]
+    table = jnp.stack(
+        [obs.depth, near[..., 0].astype(jnp.float32), near[..., 1].astype(jnp.float32), near_depth],
+        axis=-1,
+    ).reshape(S * S, 4)
+    return _Frame(table.astype(jnp.float32), obs.origin, S)
+
+
+class _DataPatch(eqx.Module):
+    """The data under one patch, (K, K) each, and the patch's rays in separable form."""
+
+    depth: jax.Array  # data depth, 0 = none
+    near_px2: jax.Array  # squared pixel distance to the nearest data pixel
+    near_depth: jax.Array  # depth of that pixel
+    plane: tuple  # render.patch_plane: x (1, K), y (K, 1), |v|² (K, K)
+
+
+def _data_patch(centre, stride, size: int, frame: _Frame, intr: Intrinsics) -> _DataPatch:
+    """Data patch around the projection of ``centre`` (3,) mm."""
+    rows, cols = R.patch_grid(centre, stride, size, frame.origin, intr)
+    S = frame.size
+    r, c = rows[:, None], cols[None, :]
+    inside = (r >= 0) & (r < S) & (c >= 0) & (c < S)
+    idx = jnp.clip(r, 0, S - 1) * S + jnp.clip(c, 0, S - 1)
+    v = frame.table[idx]
+    depth = jnp.where(inside, v[..., 0], 0.0)
+    px2 = (r - v[..., 1]) ** 2 + (c - v[..., 2]) ** 2
+    return _DataPatch(depth, px2, v[..., 3], R.patch_plane(rows, cols, frame.origin, intr))
+
+
+# ----------------------------------------------------------------------------- one hypothesis
+
+
+def _terms(M, data: _DataPatch, w: float, cfg: EvidenceConfig):
+    """Per-pixel (δ on used pixels, model pixel[, used pixel]) of a model patch M (inf = miss);
+    the used-pixel count only with the occlusion option (otherwise it equals the model's)."""
+    hit = jnp.isfinite(M)
+    Mz = jnp.where(hit, M, 0.0)
+    has = data.depth > 0
+    direct = jnp.abs(Mz - data.depth)
+    near2 = data.near_px2 + w * (Mz - data.near_depth) ** 2
+    near = jnp.sqrt(jnp.where(near2 > 1e-12, near2, 1e-12))
+    delta = jnp.where(has, direct, near)
+    if not cfg.occlusion:
+        return jnp.where(hit, delta, 0.0), hit.astype(jnp.float32)
+    use = hit & ~(has & (data.depth < Mz - cfg.occlusion_margin_mm))
+    return jnp.where(use, delta, 0.0), hit.astype(jnp.float32), use.astype(jnp.float32)
+
+
+def _sums(*xs):
+    """Sums over the last two (pixel) axes as one variadic reduction: XLA then computes the
+    model and all terms in a single fused loop per hypothesis, storing nothing per pixel (with
+    separate sums it splits the arithmetic over several fusions that each redo part of it)."""
+    zeros = tuple(jnp.zeros((), x.dtype) for x in xs)
+    dims = (xs[0].ndim - 2, xs[0].ndim - 1)
+    add = lambda a, b: tuple(p + q for p, q in zip(a, b, strict=True))  # noqa: E731
+    return jax.lax.reduce(xs, zeros, add, dims)
+
+
+def _log_phi(sums, eps, cfg: EvidenceConfig):
+    """Eq. 2.13 (with §2.6.4's ε and §5.3's α) from the pixel sums of :func:`_terms`."""
+    s, n_hit = sums[0], sums[1]
+    n_use = sums[2] if cfg.occlusion else n_hit
+    empty = n_hit == 0
+    mean = jnp.where(empty, cfg.empty_delta_mm, s / jnp.maximum(n_use, 1.0))
+    alpha = jnp.where(empty, 1.0, n_use / jnp.maximum(n_hit, 1.0)) if cfg.occlusion else 1.0
+    return -alpha * (mean / cfg.sigma) ** 2 - (eps / cfg.sigma_tip) ** 2
+
+
+def _finger_one(centre, axis, radius, length, data: _DataPatch, cfg: EvidenceConfig, tip: bool):
+    """log φ of one finger hypothesis on its data patch (§2.6.3–2.6.4)."""
+    if not (tip and cfg.tip_extension_mm > 0):
+        M = R.finger_depth(data.plane, centre, axis, radius, length, tip)
+        return _log_phi(_sums(*_terms(M, data, cfg.weight, cfg)), 0.0, cfg)
+    M, Me = R.finger_depth(data.plane, centre, axis, radius, length, True, cfg.tip_extension_mm)
+    terms = _terms(M, data, cfg.weight, cfg)
+    ext = jnp.isfinite(Me) & ~jnp.isfinite(M)
+    Mez = jnp.where(ext, Me, 0.0)
+    inl = ext & (data.depth > 0) & (jnp.abs(Mez - data.depth) < cfg.tip_inlier_mm)
+    *sums, n_inl, n_ext = _sums(*terms, inl.astype(jnp.float32), ext.astype(jnp.float32))
+    return _log_phi(sums, n_inl / jnp.maximum(n_ext, 1.0), cfg)
+
+
+def _finger_group(centres, axes, radii, lengths, strides, frame, intr, cfg, size: int, tip: bool):
+    """(G, D, P) log φ of a group of finger parts with one patch side (all distal or none)."""
+
+    def one_part(c_dp, a_d, radius, length, stride):
+        def one_position(c_d):
+            data = _data_patch(c_d[0], stride, size, frame, intr)
+            per_d = jax.vmap(lambda c, a: _finger_one(c, a, radius, length, data, cfg, tip))
+            return per_d(c_d, a_d)  # (D,)
+
+        return jax.vmap(one_position, in_axes=1, out_axes=1)(c_dp)  # (D, P)
+
+    return jax.vmap(one_part)(centres, axes, radii, lengths, strides)
+
+
+def _palm(centre_dp, rot_dt, shape: H.HandShape, stride, frame, intr, cfg):
+    """(D, T, P) log φ of the palm hypotheses: centres (D, P, 3), rotations (D, T, 3, 3)."""
+    axes, half = shape.palm_axes, 0.5 * shape.lengths[0]
+
+    def one_position(c_d):
+        data = _data_patch(c_d[0], stride, cfg.palm_patch, frame, intr)
+
+        def one(c, Rm):
+            M = R.palm_depth(data.plane, c, Rm, axes, half)
+            return _log_phi(_sums(*_terms(M, data, cfg.palm_weight, cfg)), 0.0, cfg)
+
+        return jax.vmap(jax.vmap(one, in_axes=(None, 0)))(c_d, rot_dt)  # (D, T)
+
+    return jax.vmap(one_position)(jnp.swapaxes(centre_dp, 0, 1)).transpose(1, 2, 0)
+
+
+def _groups(sizes) -> list[tuple[np.ndarray, int, bool]]:
+    """Static grouping of the finger parts: (parts, patch side, distal) per level and side."""
+    out = []
+    for level in range(3):
+        parts = H.FINGER_PARTS[:, level]
+        level_sizes = np.asarray(sizes)[parts - 1]
+        for size in sorted(set(level_sizes.tolist())):
+            out.append((parts[level_sizes == size], int(size), level == 2))
+    return out
+
+
+# ----------------------------------------------------------------------------- public
+
+
+def log_evidence_factored(
+    hyp: Hypotheses,
+    obs: HandObservation,
+    shape: H.HandShape,
+    intrinsics: Intrinsics,
+    cfg: EvidenceConfig = EvidenceConfig(),
+) -> FactoredEvidence:
+    """log Φ at factored shape: fingers (15, D, P), palm (D, T, P) (module doc)."""
+    frame = _frame(obs)
+    bound = R.bound_radius(shape, cfg.tip_extension_mm)
+    z_prev = hyp.centre[:, 0, 0, 2]
+    fingers = jnp.zeros((15, hyp.D, hyp.P), jnp.float32)
+    for parts, size, tip in _groups(cfg.finger_patch):
+        z, b = z_prev[parts], bound[parts]
+        strides = R.patch_stride(z, b, size, intrinsics, cfg.max_stride)
+        g = _finger_group(
+            hyp.centre[parts], hyp.direction[parts], shape.radii[parts], shape.lengths[parts],
+            strides, frame, intrinsics, cfg, size, tip,
+        )  # fmt: skip
+        fingers = fingers.at[parts - 1].set(g.astype(jnp.float32))
+    stride = R.patch_stride(z_prev[0], bound[0], cfg.palm_patch, intrinsics, cfg.max_stride)
+    palm = _palm(hyp.centre[0], hyp.rotation[0], shape, stride, frame, intrinsics, cfg)
+    palm = palm.astype(jnp.float32)
+    ok = obs.ok
+    fingers = jnp.where(ok, fingers, 0.0)
+    palm = jnp.where(ok, palm, 0.0)
+    if cfg.normalize:
+        fingers = fingers - jnp.max(fingers, axis=(1, 2), keepdims=True)
+        palm = palm - jnp.max(palm)
+    return FactoredEvidence(fingers, palm)
+
+
+def log_evidence(
+    hyp: Hypotheses,
+    obs: HandObservation,
+    shape: H.HandShape,
+    intrinsics: Intrinsics,
+    cfg: EvidenceConfig = EvidenceConfig(),
+) -> jax.Array:
+    """(16, N) float32 log Φ of every hypothesis, n = (d·T + t)·P + p (eqs. 2.12–2.13, §2.6.4);
+    max-normalised to 0 per part unless ``cfg.normalize`` is False."""
+    return log_evidence_factored(hyp, obs, shape, intrinsics, cfg).full()
+
+
+@functools.partial(jax.jit, static_argnames=("intrinsics", "cfg"))
+def _pose_log_evidence(parts, obs, shape, intrinsics, cfg):
+    hyp = Hypotheses(
+        direction=parts.axis[:, None, :],
+        rotation=parts.rotation[:, None, None],
+        centre=parts.centre[:, None, None, :],
+    )
+    return log_evidence(hyp, obs, shape, intrinsics, cfg)[:, 0]
+
+
+def pose_log_evidence(
+    parts: H.PartPoses,
+    obs: HandObservation,
+    shape: H.HandShape,
+    intrinsics: Intrinsics,
+    cfg: EvidenceConfig = EvidenceConfig(),
+) -> jax.Array:
+    """(16,) raw log φ of one pose per part (not normalised): the differentiable evidence for
+    continuous refinement; the patch placement and stride follow the pose (no gradient)."""
+    raw = dataclasses.replace(cfg, normalize=False)
+    return _pose_log_evidence(parts, obs, shape, intrinsics, raw)
