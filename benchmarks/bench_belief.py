@@ -148,6 +148,7 @@ def main():
     first, med, runs = timed(step, hyps, log_phi, prev, repeats=args.repeats)
     print(f"  ψ tables + max-sum, one jit : {med:.3f} s/frame median "
           f"(min {min(runs):.3f}, max {max(runs):.3f}); compile + first {first:.1f} s")  # fmt: skip
+    step_rss = rss_mb()
     first_t, med_t, _ = timed(tables_fn, hyps, prev, repeats=args.repeats)
     tables = tables_fn(hyps, prev)
     first_m, med_m, _ = timed(max_sum_fn, log_phi, tables, repeats=args.repeats)
@@ -165,7 +166,8 @@ def main():
         print(f"  XLA buffers of the step     : temp {mem.temp_size_in_bytes / mb:.0f} MB, "
               f"arguments {mem.argument_size_in_bytes / mb:.0f} MB, "
               f"outputs {mem.output_size_in_bytes / mb:.0f} MB")  # fmt: skip
-    print(f"  peak RSS of this process    : {rss_mb():.0f} MB (after imports {base:.0f} MB)")
+    print(f"  peak RSS after the step     : {step_rss:.0f} MB (after imports {base:.0f} MB); "
+          f"after all of the above {rss_mb():.0f} MB")  # fmt: skip
     print(f"  load average now            : {os.getloadavg()}")
 
     print("\nDense NumPy reference (N×N ψ per edge + eq. 2.10) vs the JAX step, same run")

@@ -58,7 +58,7 @@ __all__ = [
 ]
 
 LOG_FLOOR = -1.0e6
-"""log Φ below this (and NaN) is raised to it, so that normalised messages stay finite."""
+"""log Φ and messages below this (and NaN) are raised to it, so that everything stays finite."""
 
 
 class BeliefResult(eqx.Module):
@@ -98,7 +98,7 @@ def _up_message(A, ang, prox):
     angT = jnp.transpose(ang, (1, 2, 3, 0))  # (Tc, Dp, Tp, Dc)
     C = _max_over(A.shape[1], lambda tc: A[None, None, :, tc, :] + angT[tc][..., None])
     m = jax.lax.map(lambda dp: prox.up(C[dp], dp), jnp.arange(ang.shape[2]))
-    return normalise(m)
+    return normalise(_sanitise(m))
 
 
 def _down_message(A, ang, prox):
@@ -107,7 +107,7 @@ def _down_message(A, ang, prox):
     E = jax.lax.map(lambda dp: prox.down(A[dp], dp), jnp.arange(A.shape[0]))  # (Dp,Tp,Dc,Pc)
     angT = jnp.transpose(ang, (3, 2, 0, 1))  # (Tp, Dp, Dc, Tc)
     m = _max_over(A.shape[1], lambda tp: jnp.max(E[:, tp, :, None] + angT[tp][..., None], axis=0))
-    return normalise(m)
+    return normalise(_sanitise(m))
 
 
 def _max_over(n: int, term):

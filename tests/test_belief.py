@@ -207,7 +207,7 @@ def test_max_sum_handles_bad_evidence():
 
 def test_max_sum_compiles_once_across_frames():
     """New evidence and tables of the same configuration reuse one executable."""
-    f = jax.jit(belief.max_sum)
+    f = jax.jit(lambda lp, tables: belief.max_sum(lp, tables))  # its own cache
     for seed in range(3):
         rng = np.random.default_rng(20 + seed)
         tables = random_tables(rng, 2, 2, 2)
