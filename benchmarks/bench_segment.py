@@ -103,34 +103,50 @@ def cmd_synth(args) -> None:
 
 
 def cmd_speed(args) -> None:
-    frames, intrs = [], []
+    """Median ms per frame of ``Segmenter.segment`` (640×480), as in the tracking loop: the hand
+    point is the previous frame's ground-truth palm where the recording has ground truth, else
+    the segmenter's own. The skin model is trained first; one warm-up frame is not counted."""
     for p in args.recordings or [SHARED / "nyu_test_frame1"]:
         rec = open_recording(p)
         if rec.intrinsics.shape != (480, 640):
             sys.exit(f"{p}: speed is measured on 640x480 frames, this is {rec.intrinsics.shape}")
         n = min(len(rec), args.frames)
-        frames.append([rec[i] for i in range(n)])
-        intrs.append(rec.intrinsics)
-    for fr, intr, p in zip(frames, intrs, args.recordings or ["nyu_test_frame1"], strict=True):
+        frames = [rec[i] for i in range(n)]
+        kp = rec.groundtruth_keypoints()
+        hps = (
+            [None] + [palm_from_keypoints(kp[i - 1]) for i in range(1, n)]
+            if kp is not None
+            else None
+        )
         for color in (True, False):
-            seg = Segmenter(intr, seed=0)
-            src = fr if color else [_no_color(f) for f in fr]
-            if color and fr[0].color is not None:
-                seg.train_skin(src[: min(5, len(src))])
-            seg.last_hand_point = None
-            seg.segment(src[0])  # warm-up (imports, first JAX transfer)
-            total, steps = [], {}
-            for _ in range(args.repeat):
-                for f in src:
-                    t0 = time.perf_counter()
-                    r = seg.segment(f)
-                    total.append(1000 * (time.perf_counter() - t0))
-                    for s, v in r.timings_ms.items():
-                        steps.setdefault(s, []).append(v)
-            step_txt = " ".join(f"{s}={np.median(v):.1f}" for s, v in steps.items())
+            src = frames if color else [_no_color(f) for f in frames]
+            skin = None
+            if color and frames[0].color is not None:
+                tr = Segmenter(rec.intrinsics, seed=0)
+                if rec.init is not None:
+                    tr.set_init(rec.init["keypoints_mm"])
+                skin = tr.train_skin(src[: min(5, n)])
+            total, cpu, steps = [], [], {}
+            for rep in range(args.repeat + 1):
+                seg = Segmenter(rec.intrinsics, skin=skin, seed=rep)
+                if rec.init is not None:
+                    seg.set_init(rec.init["keypoints_mm"])
+                for i, f in enumerate(src):
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    r = seg.segment(f, hand_point=None if hps is None else hps[i])
+                    dt = 1000 * (time.perf_counter() - t0)
+                    dc = 1000 * (time.process_time() - c0)
+                    if rep == 0 and i == 0:
+                        continue  # warm-up: imports, first JAX transfer
+                    total.append(dt)
+                    cpu.append(dc)
+                    for k, v in r.timings_ms.items():
+                        steps.setdefault(k, []).append(v)
+            step_txt = " ".join(f"{k}={np.median(v):.1f}" for k, v in steps.items())
             print(f"{Path(p).name:16s} {'colour' if color else 'depth '} n={len(total)} "
-                  f"median={np.median(total):.1f} ms p90={np.percentile(total, 90):.1f} ms  "
-                  f"steps(median ms): {step_txt}  flags={r.flags}", flush=True)  # fmt: skip
+                  f"median={np.median(total):.1f} ms p90={np.percentile(total, 90):.1f} ms "
+                  f"(CPU time median {np.median(cpu):.1f} ms)  "
+                  f"steps(median ms): {step_txt}", flush=True)  # fmt: skip
 
 
 def cmd_hmodel(args) -> None:
@@ -189,6 +205,14 @@ def cmd_nyu(args) -> None:
         print(f"nyu {'colour' if color else 'depth '} {res} flags={r.flags}")
 
 
+def _load() -> str:
+    try:
+        a, b, c = os.getloadavg()
+        return f"load average {a:.2f} {b:.2f} {c:.2f}"
+    except OSError:
+        return "load average unknown"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -205,6 +229,7 @@ def main() -> None:
     s.add_argument("--color", action="store_true")
     sub.add_parser("nyu")
     args = ap.parse_args()
+    print(f"# {args.cmd}: {os.cpu_count()} CPUs, {_load()}", flush=True)
     {"speed": cmd_speed, "synth": cmd_synth, "hmodel": cmd_hmodel, "nyu": cmd_nyu}[args.cmd](args)
 
 

@@ -62,7 +62,9 @@ def test_chain_follows_the_arm():
 def test_path_limit_and_empty_seed():
     R = rays(KINECT_V1)
     depth, lab = compose(hit_plane(R, [0, 0, -1], [0, 0, 1000.0]))  # one big surface
-    prop = propagate_patches(depth, lab == 0, (240, 320), KINECT_V1, max_path_mm=120.0)
+    prop = propagate_patches(
+        depth, lab == 0, (240, 320), KINECT_V1, max_path_mm=120.0, expand_surfaces=True
+    )
     pts_r = np.nonzero(prop.mask.any(axis=1))[0]
     extent_mm = (pts_r.max() - pts_r.min()) * 1000.0 / KINECT_V1.fy
     assert extent_mm < 2 * (120.0 + 60.0) + 10  # the path limit bounds the flood

@@ -10,8 +10,11 @@ this order:
 3. with neither, the region nearest the camera (:func:`nearest_region_point`): among the
    candidate pixels (skin and depth, or depth only), the connected region of at least
    ``min_area_mm2`` whose near surface is closest; the hand point is the centroid of its
-   points within a hand's depth of that surface. Once the arm is fitted, the hand point of the
-   next frame is the distal end of the arm fit, wrist + palm offset along the lower arm.
+   points within a hand's depth of that surface.
+
+Without a tracker (:class:`jaxhand.segment.Segmenter` used alone), the hand point of the next
+frame is the distal end of this frame's arm fit, wrist + palm offset along the lower arm, or,
+when no arm was found, the centroid of this frame's hand points.
 
 The hand points are the arm-region pixels distal of the wrist: past the plane through the
 wrist perpendicular to the lower arm, and within ``max_hand_mm`` of the wrist.

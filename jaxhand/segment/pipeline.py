@@ -53,8 +53,8 @@ class SegmentConfig:
     patch_radius_mm: float = 60.0
     patch_tau_mm: float | None = None
     min_arc_mm: float = 8.0
-    max_path_mm: float = 750.0
-    max_patches: int = 200
+    max_path_mm: float = 650.0  # palm offset + forearm + upper arm, with a margin
+    max_patches: int = 150
     branching: bool = True
     seed_search_mm: float = 80.0
     seed_depth_gate_mm: float = 120.0

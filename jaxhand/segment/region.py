@@ -111,13 +111,16 @@ def propagate_patches(
     max_patches: int = 200,
     branching: bool = True,
     tangent: bool = True,
+    expand_surfaces: bool = False,
 ) -> Propagation:
     """Depth segmentation by circular patches from ``seed`` (row, col) (§2.2.2).
 
     ``depth_mm`` (H, W) mm; ``candidate`` (H, W) bool: pixels that may belong to the arm (the
     skin region, or all non-plane depth in depth-only mode). τ defaults to 1.25 r. With
     ``tangent`` the gate is |D_p − D̂_p| < τ with D̂ the centre's tangent plane (module doc);
-    without it, the thesis's |D_p − D_c| < τ.
+    without it, the thesis's |D_p − D_c| < τ. A patch whose whole boundary circle is kept lies
+    on a surface wider than an arm (r exceeds the arm's radius); it starts no new patches unless
+    ``expand_surfaces``, which floods such a surface with six new patches per patch.
     """
     D = np.asarray(depth_mm, np.float32)
     C = np.asarray(candidate, bool) & (D > 0)
@@ -165,8 +168,10 @@ def propagate_patches(
         on[inside] = M[br[inside] - a, bc[inside] - e]
         arcs = _arcs(on)
         step_mm = 2 * np.pi * radius_mm / K
-        if len(arcs) == 1 and arcs[0][1] == K:  # patch inside a surface: six arcs around it
-            arcs = [(i * K // 6, K // 6) for i in range(6)]
+        if len(arcs) == 1 and arcs[0][1] == K:  # the patch lies inside a surface
+            if not expand_surfaces:  # wider than an arm every way (torso, table): stop here
+                continue
+            arcs = [(i * K // 6, K // 6) for i in range(6)]  # six arcs around it
         if path + radius_mm > max_path_mm:
             continue
         mids, lengths = [], []
