@@ -161,8 +161,8 @@ def max_sum(log_phi, tables: EdgeTables) -> BeliefResult:
     ang = tables.ang[H.FINGER_PARTS - 1]  # (5, 3, Dc, Tc, Dp, Tp), joint j = part - 1
     zeros = jnp.zeros((5, 1, D, T, P), jnp.float32)
 
-    def finger_prox(level):
-        return ProxTable(tables.finger.table[:, level - 1])
+    def finger_prox(level):  # the level's edge is indexed inside each block read
+        return ProxTable(tables.finger.table, jnp.full(5, level - 1))
 
     def up_step(carry, level, prox):
         up, down, best = carry

@@ -186,7 +186,7 @@ def struct_tables(hyps, shape: H.HandShape, config: CollisionConfig = CollisionC
 
 
 def _prox_level(tables: EdgeTables, level: int):
-    return ProxTable(tables.finger.table[:, level - 1])
+    return ProxTable(tables.finger.table, jnp.full(5, level - 1))
 
 
 def _proximal_evidence(lp, tables: EdgeTables, palm_state):

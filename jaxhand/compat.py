@@ -250,26 +250,33 @@ class ProxTable(eqx.Module):
     """A stored ψ_prox factor of one edge: ``table`` (D_p, T', D_c, P_c, P_p), T' ∈ {1, T_p}.
 
     T' = 1 for finger–finger joints (no twist dependence, §2.6.5). Parent direction first, so
-    that a block of one parent direction is contiguous. Batch over fingers with vmap.
+    that a block of one parent direction is contiguous. Batch over fingers with vmap. With a
+    ``level`` (traced int), ``table`` holds several edges (L, D_p, …) and the factor is edge
+    ``level``, indexed inside each block read (no copy of the edge's table).
     """
 
     table: jax.Array
+    level: jax.Array | None = None
+
+    def _ix(self, *index):
+        return self.table[index if self.level is None else (self.level, *index)]
 
     def up(self, G, dp):
         """max over child (d, p) of G (T_p, D_c, P_c) + ψ(·; dp, t, p): (T_p, P_p)."""
-        return jnp.max(G[..., None] + self.table[dp], axis=(1, 2))
+        return jnp.max(G[..., None] + self._ix(dp), axis=(1, 2))
 
     def down(self, A, dp):
         """max over parent p of A (T_p, P_p) + ψ(d, p; dp, t, ·): (T_p, D_c, P_c)."""
-        return jnp.max(A[:, None, None, :] + self.table[dp], axis=-1)
+        return jnp.max(A[:, None, None, :] + self._ix(dp), axis=-1)
 
     def at(self, dp, tp, pp):
         """ψ over child (d, p) for one parent state: (D_c, P_c)."""
-        return self.table[dp, jnp.minimum(tp, self.table.shape[1] - 1), :, :, pp]
+        t = jnp.minimum(tp, self.table.shape[-4] - 1)
+        return self._ix(dp, t, slice(None), slice(None), pp)
 
     def child_at(self, dc, pc):
         """ψ over parent (d, t, p) for one child state: (D_p, T', P_p)."""
-        return self.table[:, :, dc, pc]
+        return self._ix(slice(None), slice(None), dc, pc)
 
 
 class PalmProx(eqx.Module):
