@@ -77,10 +77,11 @@ class SegmentConfig:
 @dataclasses.dataclass(frozen=True, eq=False)
 class SegmentResult:
     """One frame's segmentation. Masks are (H, W) bool; ``images`` holds the intermediate
-    images for pictures (``plane``, ``skin_density``, ``skin``, ``skin_region``, ``region``,
-    ``hand``); ``timings_ms`` the time of each step; ``flags`` what went wrong or was skipped
-    (``empty``, ``depth_only``, ``no_plane``, ``no_hand_point``, ``no_skin``, ``no_region``,
-    ``no_arm``, ``few_hand_points``, ``error``)."""
+    images for pictures (``plane``, ``skin_m2`` the squared Mahalanobis distance of eq. 2.1,
+    ``skin``, ``skin_region``, ``region``, ``hand``); ``timings_ms`` the time of each step;
+    ``flags`` what went wrong or was skipped (``empty``, ``depth_only``, ``no_plane``,
+    ``no_hand_point``, ``no_skin``, ``no_region``, ``no_arm``, ``few_hand_points``, ``error``).
+    ``next_hand_point`` is this frame's palm estimate (the hand point rule without a tracker)."""
 
     hand_mask: np.ndarray
     region_mask: np.ndarray
@@ -238,7 +239,7 @@ class Segmenter:
                 k = np.ones((2 * cfg.skin_close_px + 1,) * 2, np.uint8)
                 skin = cv2.morphologyEx(skin.view(np.uint8), cv2.MORPH_CLOSE, k) > 0
             skin &= valid
-            images["skin_density"] = np.exp(-0.5 * m2).astype(np.float32)
+            images["skin_m2"] = m2  # density = exp(−m²/2) / (2π √det Σ), eq. 2.1
             images["skin"] = skin
             candidate = skin
         else:
