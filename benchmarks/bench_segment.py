@@ -94,7 +94,7 @@ def run_synth(path: Path, *, mode: str, color: bool, train: int, seed: int = 0) 
 
 def cmd_synth(args) -> None:
     for p in args.recordings:
-        for mode in ("tracking", "self"):
+        for mode in args.modes.split(","):
             for color in (True, False):
                 res = run_synth(Path(p), mode=mode, color=color, train=args.train)
                 tag = f"{Path(p).name:12s} {mode:8s} {'colour' if color else 'depth '}"
@@ -225,6 +225,7 @@ def main() -> None:
     s = sub.add_parser("synth")
     s.add_argument("recordings", nargs="+")
     s.add_argument("--train", type=int, default=10)
+    s.add_argument("--modes", default="tracking,self", help="comma-separated: tracking, self")
     s = sub.add_parser("hmodel")
     s.add_argument("--color", action="store_true")
     sub.add_parser("nyu")

@@ -204,7 +204,7 @@ def fit_arm(
     hypothesis, or fewer than ``min_points`` lower-arm inliers or ``min_share`` inliers.
     ``shoulder`` (3,) mm, when known (the last fit that saw the elbow bent), places the elbow
     of a straight arm instead: L_U from the shoulder along the arm. ``previous`` (the last
-    frame's fit) is scored with the first batch of hypotheses.
+    frame's fit) is scored with the first batch of hypotheses, and then one batch is enough.
     """
     X = np.asarray(points, np.float64)
     Nn = np.asarray(normals, np.float64)
@@ -226,6 +226,8 @@ def fit_arm(
     XL, XU = XL_all[sub], XU_all[sub]
     max_perp = np.sin(np.deg2rad(max_perp_deg))
     best_score, best = -1, None
+    if previous is not None and previous.ok:
+        max_batches = 1  # the last frame's fit is a strong candidate: one batch around it
     for b in range(max_batches):
         tri = ids[rng.integers(0, len(ids), size=(batch, 3))]
         e, vl, vu, straight, valid = _hypotheses(

@@ -22,6 +22,8 @@ wrist perpendicular to the lower arm, and within ``max_hand_mm`` of the wrist.
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
@@ -64,6 +66,10 @@ def nearest_region_point(
     m = np.asarray(candidate, bool) & (D > 0)
     if not m.any():
         return None
+    if D.shape[1] >= 480:  # every second pixel is plenty to find a hand-sized region
+        D, m = D[::2, ::2], m[::2, ::2]
+        intr = dataclasses.replace(intr, fx=intr.fx / 2, fy=intr.fy / 2, cx=intr.cx / 2,
+                                   cy=intr.cy / 2, width=D.shape[1], height=D.shape[0])  # fmt: skip
     n, labels = cv2.connectedComponents(m.view(np.uint8), connectivity=8)
     rows, cols = np.nonzero(m)
     lab = labels[rows, cols]

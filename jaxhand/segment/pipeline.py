@@ -65,7 +65,7 @@ class SegmentConfig:
     # arm (§2.3.2)
     arm: ArmModel = ArmModel()
     ransac_batch: int = 256
-    ransac_batches: int = 2
+    ransac_batches: int = 4  # without a previous fit; with one, a single batch
     straight_from_shoulder: bool = False  # place a straight arm's elbow from the last shoulder
     # hand points (step 7)
     max_hand_mm: float = 230.0
