@@ -38,16 +38,20 @@ def rss_mb() -> float:
 
 
 def timed(fn, *args, repeats=7):
-    """(compile + first run seconds, median steady-state seconds, all runs)."""
+    """(compile + first run s, median steady-state wall s, wall runs, median process CPU s).
+
+    CPU time counts all threads of this process; on a machine shared with other jobs it shows
+    the work done, where the wall time also shows the waiting."""
     t0 = time.perf_counter()
     jax.block_until_ready(fn(*args))
     first = time.perf_counter() - t0
-    runs = []
+    runs, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(fn(*args))
         runs.append(time.perf_counter() - t0)
-    return first, float(np.median(runs)), runs
+        cpu.append(time.process_time() - c0)
+    return first, float(np.median(runs)), runs, float(np.median(cpu))
 
 
 def frame_inputs(cfg: HypothesisConfig, seed=0):
@@ -145,21 +149,24 @@ def main():
     cfg = HypothesisConfig()
     hyps, log_phi, prev = frame_inputs(cfg)
     print(f"\nN = {cfg.n} (D = {cfg.n_directions}, T = {cfg.n_twists}, P = {cfg.n_positions})")
-    first, med, runs = timed(step, hyps, log_phi, prev, repeats=args.repeats)
-    print(f"  ψ tables + max-sum, one jit : {med:.3f} s/frame median "
-          f"(min {min(runs):.3f}, max {max(runs):.3f}); compile + first {first:.1f} s")  # fmt: skip
+    first, med, runs, cpu = timed(step, hyps, log_phi, prev, repeats=args.repeats)
+    print(f"  ψ tables + max-sum, one jit : {med:.3f} s/frame median wall "
+          f"(min {min(runs):.3f}, max {max(runs):.3f}), {cpu:.3f} CPU s; "
+          f"compile + first {first:.1f} s")  # fmt: skip
     step_rss = rss_mb()
-    first_t, med_t, _ = timed(tables_fn, hyps, prev, repeats=args.repeats)
+    _, med_t, _, cpu_t = timed(tables_fn, hyps, prev, repeats=args.repeats)
     tables = tables_fn(hyps, prev)
-    first_m, med_m, _ = timed(max_sum_fn, log_phi, tables, repeats=args.repeats)
-    print(f"  of which ψ tables           : {med_t:.3f} s   max-sum: {med_m:.3f} s")
+    _, med_m, _, cpu_m = timed(max_sum_fn, log_phi, tables, repeats=args.repeats)
+    print(f"  of which ψ tables           : {med_t:.3f} s ({cpu_t:.3f} CPU s)   "
+          f"max-sum: {med_m:.3f} s ({cpu_m:.3f} CPU s)")  # fmt: skip
     res = max_sum_fn(log_phi, tables)
-    first_c, med_c, _ = timed(forced_collision, hyps, log_phi, tables, res.best,
-                              repeats=args.repeats)  # fmt: skip
-    print(f"  collision pass (forced)     : {med_c:.3f} s (compile + first {first_c:.1f} s)")
+    first_c, med_c, _, cpu_c = timed(forced_collision, hyps, log_phi, tables, res.best,
+                                     repeats=args.repeats)  # fmt: skip
+    print(f"  collision pass (forced)     : {med_c:.3f} s ({cpu_c:.3f} CPU s; "
+          f"compile + first {first_c:.1f} s)")  # fmt: skip
     out = correct_fn(hyps, log_phi, tables, res.best)
-    _, med_k, _ = timed(correct_fn, hyps, log_phi, tables, res.best, repeats=args.repeats)
-    print(f"  collision.correct (ran={bool(out.ran)})  : {med_k:.3f} s")
+    _, med_k, _, _ = timed(correct_fn, hyps, log_phi, tables, res.best, repeats=args.repeats)
+    print(f"  collision.correct, ran={bool(out.ran)}: {med_k:.4f} s (detection + lax.cond skip)")
     mem = step.lower(hyps, log_phi, prev).compile().memory_analysis()
     if mem is not None:
         mb = 1024.0**2
@@ -177,7 +184,7 @@ def main():
         scfg = size_config(n)
         h, lp, pv = frame_inputs(scfg, seed=n)
         ref_best, t_ref = dense_reference(h, lp, pv)
-        _, t_jax, _ = timed(step, h, lp, pv, repeats=3)
+        _, t_jax, _, _ = timed(step, h, lp, pv, repeats=3)
         got = np.asarray(step(h, lp, pv).best)
         print(f"  {n:5d}  {t_ref:8.3f}  {t_jax:6.3f}  {t_ref / t_jax:6.0f}   "
               f"{bool(np.all(got == ref_best))}")  # fmt: skip

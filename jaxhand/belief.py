@@ -26,9 +26,11 @@ downward, folding the parent's position first::
 
 so a message costs about N²/T instead of N² (13 M instead of 66 M terms at N = 8100). The
 big reductions are chunked by ``lax.map`` over the parent's direction d_p, so that a step holds
-at most 5 × D·P·T·P terms (13 MB) at a time: finger–finger ψ_prox is read from its stored
-table (10 MB an edge), palm ψ_prox is evaluated inside the reduction (``compat.PalmProx``),
-never stored. No N×N matrix exists at any point.
+at most 5 × D·P·T·P terms (13 MB) at a time, whatever XLA fuses: finger–finger ψ_prox is read
+from its stored table (10 MB an edge, ``compat.ProxTable``; the level's edge is indexed inside
+each block read, not sliced out as a copy), palm ψ_prox from its exact factors K + X + h
+(``compat.PalmProx``), its full table never formed. No N×N matrix exists at any point; the
+step's XLA temporaries are about 210 MB at N = 8100.
 
 ``dense_max_sum`` is a plain NumPy max-sum on any tree with dense N×N tables, the reference of
 the tests and the benchmark.

@@ -23,13 +23,21 @@ child (d, p) × palm (d, t, p) (the attachment points turn with the palm's twist
 child (d, t) × parent (d, t), independent of positions.
 
 The proximity factors are objects with the few reductions that max-sum needs (``up``,
-``down``, ``at``, ``child_at``), written for one finger and vmapped over the five:
-:class:`ProxTable` holds a table (finger–finger edges: 20·81 × 20·81 = 2.6 M entries, 10 MB
-per edge, built once a frame and used by both passes and the collision pass);
-:class:`PalmProx` never holds the palm's (D·P) × (D·T·P) table (13 M entries per finger)
-but evaluates it inside each reduction from the end points, in the expanded form
-−α‖x_c‖² − α‖x_p‖² + 2α x_c·x_p + κ (u_c − w)² with α = 1/σ_prox², κ = α − 1/σ_length²,
-u_c = x_c·v, w = x_p·v: five multiply-adds an entry instead of materialising 5 × 52 MB.
+``down``, ``at``, ``child_at``), written for one finger and vmapped over the five, parent
+direction first so that one parent direction's block is contiguous:
+
+* :class:`ProxTable` stores a table: the finger–finger edges, 20·81 × 20·81 = 2.6 M entries
+  (10 MB) per edge, built once a frame and read by both passes and the collision pass.
+* :class:`PalmProx` never holds the palm's (D·P) × (D·T·P) table (13 M entries, 52 MB per
+  finger): for fixed (d_c, d_p) log ψ splits exactly into K(t_p; d_c, p_c) + X(d_c, p_c; p_p)
+  + h(t_p; d_c, p_p), and only those are stored (X is one finger-sized table, K and h are T·P
+  times smaller), so a reduction costs an add per term, as for a stored table.
+
+Why stored tables rather than evaluating ψ_prox inside the reductions: on the 2-core machine
+the reductions are bound by memory traffic and loop overhead, not by arithmetic; evaluating
+the ten finger edges' ψ_prox inside the max-plus reductions measured 2× slower than reading
+the stored 10 MB tables, and writing the full palm tables (262 MB) costs more than all six
+message levels together.
 """
 
 from __future__ import annotations
