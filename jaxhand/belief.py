@@ -225,7 +225,7 @@ def log_joint(states, log_phi, tables: EdgeTables):
     for level in range(3):
         c = H.FINGER_PARTS[:, level]
         par = H.PARENT[c]
-        prox = tables.palm if level == 0 else ProxTable(tables.finger.table[:, level - 1])
+        prox = tables.palm if level == 0 else ProxTable(tables.finger.table, jnp.full(5, level - 1))
         ang = tables.ang[c - 1, d[c], t[c], d[par], t[par]]
         at = jax.vmap(lambda m, a, b, e: m.at(a, b, e))(prox, d[par], t[par], p[par])  # (5,Dc,Pc)
         total = total + jnp.sum(ang) + jnp.sum(at[jnp.arange(5), d[c], p[c]])
