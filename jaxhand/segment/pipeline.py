@@ -127,6 +127,8 @@ class Segmenter:
         self.last_hand_point: np.ndarray | None = None
         self.last_shoulder: np.ndarray | None = None
         self.last_arm: ArmFit | None = None
+        self._last_dir: np.ndarray | None = None
+        self._shift_offset = 0.0  # mm along the forearm from the mean-shift point to the palm
         self._init_wrist: np.ndarray | None = None
         if init_keypoints is not None:
             self.set_init(init_keypoints)
@@ -208,7 +210,8 @@ class Segmenter:
         if depth.shape != intr.shape:
             raise ValueError(f"frame is {depth.shape}, intrinsics are {intr.shape}")
         flags: list[str] = []
-        if hand_point is None:
+        own_hp = hand_point is None  # no tracker: the hand point is our own last estimate
+        if own_hp:
             hand_point = self.last_hand_point
         if not getattr(frame, "ok", True) or not (depth > 0).any():
             return self._failed(("empty",), hand_point)
@@ -288,6 +291,8 @@ class Segmenter:
             shoulder=self.last_shoulder if cfg.straight_from_shoulder else None,
         )  # fmt: skip
         if self._init_wrist is not None:
+            if arm.ok:  # where the mean shift of the hand point settles, relative to the palm
+                self._shift_offset = self._settle_offset(depth, region, hp, arm.lower_dir)
             arm = self._calibrate(arm, pts[nok], normals[nok], hp)
         lap("arm")
         # step 7: hand pixels
@@ -295,11 +300,12 @@ class Segmenter:
             hand = hand_pixels(depth, region, intr, wrist=arm.wrist, lower_dir=arm.lower_dir,
                                max_hand_mm=cfg.max_hand_mm)  # fmt: skip
             next_hp = arm.wrist + cfg.arm.palm_offset_mm * arm.lower_dir
+            if own_hp and arm.straight:  # the wrist hung on our own hand point: follow the data
+                next_hp = self._follow(depth, region, hp, arm.lower_dir)
         else:
             flags.append("no_arm")
             hand = hand_pixels(depth, region, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
-            _, _, hpts = region_points(depth, hand, intr)
-            next_hp = hpts.mean(axis=0) if len(hpts) else hp  # follow the hand's centroid
+            next_hp = self._follow(depth, region, hp, self._last_dir)  # follow the data
         if plane is not None and cfg.rescue_above_plane_mm > 0 and hand.any():
             hand = self._rescue(raw_depth, pf.mask, plane, hand, arm, hp)
         images["hand"] = hand
@@ -313,6 +319,8 @@ class Segmenter:
         lap("observation")
         self.last_hand_point = next_hp
         self.last_arm = arm if arm.ok else None
+        if arm.ok:
+            self._last_dir = arm.lower_dir
         if arm.ok and not arm.straight:
             self.last_shoulder = arm.shoulder
         return SegmentResult(
@@ -367,6 +375,33 @@ class Segmenter:
         else:
             add = hand_pixels(raw_depth, add, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
         return hand | add
+
+    def _ball_centroid(self, pts, hp):
+        """Centroid (3,) mm of the points (N, 3) within ``max_hand_mm / 2`` of ``hp`` (None if
+        fewer than ``min_hand_points``): one mean-shift step over the data."""
+        near = pts[np.linalg.norm(pts - hp, axis=1) < 0.5 * self.config.max_hand_mm]
+        return near.mean(axis=0) if len(near) >= self.config.min_hand_points else None
+
+    def _follow(self, depth, region, hp, v):
+        """Next hand point without a tracker: one mean-shift step of the hand point over the
+        region's points (hand and end of the forearm), corrected by the offset along the
+        forearm ``v`` between where the mean shift settles and the palm, measured on the
+        ``init.json`` frame (0 without one)."""
+        _, _, pts = region_points(depth, region, self.intrinsics)
+        off = self._shift_offset * v if v is not None else np.zeros(3)
+        g = self._ball_centroid(pts, hp - off)
+        return hp if g is None else g + off
+
+    def _settle_offset(self, depth, region, palm, v, iterations: int = 8) -> float:
+        """Offset (mm, along ``v``) from the settled mean-shift point to the known palm."""
+        _, _, pts = region_points(depth, region, self.intrinsics)
+        g = palm
+        for _ in range(iterations):
+            new = self._ball_centroid(pts, g)
+            if new is None:
+                return 0.0
+            g = new
+        return float((palm - g) @ v)
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is
