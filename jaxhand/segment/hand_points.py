@@ -13,8 +13,12 @@ this order:
    points within a hand's depth of that surface.
 
 Without a tracker (:class:`jaxhand.segment.Segmenter` used alone), the hand point of the next
-frame is the distal end of this frame's arm fit, wrist + palm offset along the lower arm, or,
-when no arm was found, the centroid of this frame's hand points.
+frame is the palm of this frame's arm fit, wrist + palm offset along the lower arm, when the
+fit saw the elbow bent (the wrist then comes from elbow + forearm length). When it did not (a
+straight arm, whose wrist hangs on the hand point itself) or no arm was found, the hand point
+follows the data instead: one mean-shift step over the region's points within half a hand of
+it, plus the offset along the forearm between where that mean shift settles and the palm,
+measured once on the ``init.json`` frame.
 
 The hand points are the arm-region pixels distal of the wrist: past the plane through the
 wrist perpendicular to the lower arm, and within ``max_hand_mm`` of the wrist.
