@@ -50,6 +50,94 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tracker_config(args: argparse.Namespace):
+    import dataclasses
+
+    from jaxhand.tracker import TrackerConfig
+
+    if args.hypotheses:
+        try:
+            d, t, p = (int(x) for x in args.hypotheses.split(","))
+        except ValueError as e:
+            raise ValueError(
+                f"--hypotheses wants D,T,P (e.g. 20,5,81), got {args.hypotheses!r}"
+            ) from e
+        config = TrackerConfig.with_hypotheses(d, t, p)
+    else:
+        config = TrackerConfig()
+    if args.no_collision:
+        config = dataclasses.replace(
+            config, step=dataclasses.replace(config.step, collision_correction=False)
+        )
+    return config
+
+
+def _cmd_track(args: argparse.Namespace) -> int:
+    from jaxhand.run import track_recording
+
+    run = track_recording(
+        args.recording,
+        args.out,
+        config=_tracker_config(args),
+        resume=args.resume,
+        stop=args.frames,
+        progress=not args.quiet,
+    )
+    t = run["timings"]
+    print(
+        f"tracked {run['frames_done']}/{run['n_frames']} frames of {args.recording} -> {args.out}"
+    )
+    if t.get("device_s_per_frame") is not None:
+        print(f"  host {t['host_s_per_frame']:.3f} s/frame, device {t['device_s_per_frame']:.3f} "
+              f"s/frame (steady state; first frame incl. compilation "
+              f"{t['first_frame_device_s']:.1f} s)")  # fmt: skip
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from jaxhand import evaluate
+    from jaxhand.run import track_recording
+    from jaxhand.synth import make_recording
+
+    out = Path(args.out)
+    rec = out / "recording"
+    res = out / "result"
+    print(f"1/3 synthesising a {args.frames}-frame 'reach' recording -> {rec}")
+    make_recording("reach", rec, frames=args.frames, seed=args.seed, overwrite=True)
+    print(f"2/3 tracking it at {args.hypotheses} hypotheses per part -> {res}")
+    track_recording(rec, res, config=_tracker_config(args), progress=not args.quiet)
+    print("3/3 evaluating against the ground truth")
+    report = evaluate.evaluate_dirs(res, rec)
+    print(evaluate.format_report(report))
+    print(f"\nresults: {res}/angles.csv, keypoints.csv, quality.csv, parts.npz, run.json")
+    print(f"pictures: jaxhand render {res}")
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from jaxhand.run import render_results
+
+    written = render_results(args.result, args.recording, every=args.every,
+                             view3d_every=args.view3d_every, video=args.video,
+                             progress=not args.quiet)  # fmt: skip
+    print(f"wrote {len(written['overlay'])} overlays, {len(written['view3d'])} 3D views and "
+          f"{written['outlier_share']} under {args.result}/render")  # fmt: skip
+    return 0
+
+
+def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | None) -> None:
+    p.add_argument(
+        "--hypotheses",
+        default=default_hypotheses,
+        metavar="D,T,P",
+        help="directions, twists, positions per part (default: the thesis's 20,5,81 = 8100)",
+    )
+    p.add_argument("--no-collision", action="store_true", help="skip the collision correction")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from jaxhand import __version__
 
@@ -87,6 +175,30 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("recording", help="recording folder with groundtruth/")
     ev.add_argument("--out", default=None, help="JSON path (default RESULT/evaluation.json)")
     ev.set_defaults(func=_cmd_evaluate)
+
+    tr = sub.add_parser("track", help="track the hand through a recording into a result folder")
+    tr.add_argument("recording", help="recording folder (with init.json), TUM/NYU folder or .npz")
+    tr.add_argument("--out", required=True, help="result folder to write")
+    tr.add_argument("--resume", action="store_true", help="continue after the last frame written")
+    tr.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    _add_tracking_options(tr, None)
+    tr.set_defaults(func=_cmd_track)
+
+    demo = sub.add_parser("demo", help="synthesise a short reach recording, track and score it")
+    demo.add_argument("--out", default="jaxhand-demo", help="folder for recording and results")
+    demo.add_argument("--frames", type=int, default=30, help="frames of the recording")
+    demo.add_argument("--seed", type=int, default=0, help="seed of the synthetic recording")
+    _add_tracking_options(demo, "8,3,27")
+    demo.set_defaults(func=_cmd_demo)
+
+    rd = sub.add_parser("render", help="pictures of a result: overlays, 3D views, Fig. 3.1 plot")
+    rd.add_argument("result", help="result folder written by jaxhand track")
+    rd.add_argument("--recording", default=None, help="recording (default: the one in run.json)")
+    rd.add_argument("--every", type=int, default=1, help="overlay every K-th frame")
+    rd.add_argument("--view3d-every", type=int, default=10, help="3D view every K-th frame")
+    rd.add_argument("--video", action="store_true", help="also an MP4 (needs the video extra)")
+    rd.add_argument("--quiet", action="store_true", help="no progress bar")
+    rd.set_defaults(func=_cmd_render)
     return p
 
 

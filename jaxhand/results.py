@@ -54,6 +54,8 @@ def elbow_flexion(arm) -> float:
 
 
 def _fmt(x) -> str:
+    if isinstance(x, str):
+        return x
     x = float(x)
     return "" if not math.isfinite(x) else f"{x:.6g}"
 

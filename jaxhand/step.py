@@ -1,0 +1,105 @@
+"""The device step: one frame of Algorithm 2 (+ collision correction) as one jitted function.
+
+    previous part poses ─► hypotheses (§2.6.1) ─► evidence log Φ (§2.6.2–2.6.4)
+        ─► compatibility tables log ψ (§2.6.5–2.6.7) ─► max-sum (eq. 2.10, §2.6.9)
+        ─► collision correction (§2.7) ─► new part poses, kinematic angles, quality
+
+Shapes are fixed by the configuration (hypothesis counts, crop and patch sizes), never by the
+data, so the step compiles once per configuration and intrinsics (both static). A frame whose
+observation has no usable data (``obs.ok`` False, the thesis's frame 531) keeps the previous
+pose and is flagged; nothing inside raises.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from jaxhand import belief, collision, compat, evidence, hypotheses
+from jaxhand import hand as H
+from jaxhand.camera import Intrinsics
+from jaxhand.observation import HandObservation
+
+__all__ = ["StepConfig", "StepOutput", "device_step"]
+
+
+@dataclasses.dataclass(frozen=True)
+class StepConfig:
+    """Static configuration of the device step; the defaults are the thesis's (Table 3.1,
+    §2.6.3–2.6.7, §2.7)."""
+
+    hypotheses: hypotheses.HypothesisConfig = hypotheses.HypothesisConfig()
+    evidence: evidence.EvidenceConfig = evidence.EvidenceConfig()
+    compat: compat.CompatConfig = compat.CompatConfig()
+    collision: collision.CollisionConfig = collision.CollisionConfig()
+    collision_correction: bool = True
+
+
+class StepOutput(eqx.Module):
+    """What one step returns (all arrays; see :func:`device_step`).
+
+    ``parts`` the new 16 part poses; ``angles`` (15, 3) kinematic angles and ``valid`` (15,)
+    their Ê₁₁ > 0 flags; ``keypoints`` (21, 3) mm; ``best`` (16,) chosen hypothesis indices;
+    ``log_joint`` Σ log Φ + Σ log ψ of the chosen configuration (the belief of the best
+    configuration, eq. 2.7 in the log domain); ``log_evidence`` (16,) log Φ of each chosen part;
+    ``collision_ran`` whether the correction pass ran; ``crossing_after`` (5,) crossings left;
+    ``no_data`` the observation had no usable data (the pose was kept).
+    """
+
+    parts: H.PartPoses
+    angles: jax.Array
+    valid: jax.Array
+    keypoints: jax.Array
+    best: jax.Array
+    log_joint: jax.Array
+    log_evidence: jax.Array
+    collision_ran: jax.Array
+    crossing_after: jax.Array
+    no_data: jax.Array
+
+
+@functools.partial(jax.jit, static_argnames=("intrinsics", "config"))
+def device_step(
+    prev: H.PartPoses,
+    prev_angles: jax.Array,
+    obs: HandObservation,
+    shape: H.HandShape,
+    limits: H.JointLimits,
+    intrinsics: Intrinsics,
+    config: StepConfig = StepConfig(),
+) -> StepOutput:
+    """One tracking step from the previous part poses and angles (15, 3) and this frame's
+    observation. Compiled once per (``intrinsics``, ``config``) and array shapes."""
+    hyp = hypotheses.generate(prev, config.hypotheses)
+    log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence)
+    tables = compat.edge_tables(hyp, shape, limits, prev_angles, config.compat)
+    result = belief.max_sum(log_phi, tables)
+    best = result.best
+    if config.collision_correction:
+        col = collision.correct(hyp, log_phi, tables, best, shape, config.collision)
+        best, ran, crossing_after = col.best, col.ran, col.crossing_after
+    else:
+        ran = jnp.asarray(False)
+        crossing_after = collision.crossings(hyp.part_poses(best), shape, config.collision)
+    no_data = ~obs.ok
+    chosen = hyp.part_poses(best)
+    parts = jax.tree.map(lambda new, old: jnp.where(no_data, old, new), chosen, prev)
+    best = jnp.where(no_data, config.hypotheses.previous_index, best)
+    angles, valid = H.joint_angles(parts, shape)
+    k = jnp.arange(H.N_PARTS)
+    return StepOutput(
+        parts=parts,
+        angles=angles,
+        valid=valid,
+        keypoints=H.keypoints(parts, shape),
+        best=best,
+        log_joint=belief.log_joint(best, log_phi, tables),
+        log_evidence=log_phi[k, best],
+        collision_ran=ran & ~no_data,
+        crossing_after=crossing_after,
+        no_data=no_data,
+    )

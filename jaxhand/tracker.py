@@ -1,0 +1,286 @@
+"""The tracker: Algorithm 3 end to end on a recording, as researchers use it.
+
+    frame ─► host segmentation (OpenCV, §2.2–2.3) ─► HandObservation
+          ─► device step (JAX, §2.4–2.7, one jitted function) ─► part poses, angles
+          ─► quality on the host (outlier share of Fig. 3.1, residual) ─► FrameResult
+
+``Tracker.track(recording)`` yields one :class:`FrameResult` per frame; ``Tracker.step(state,
+frame)`` is the research entry (one frame from an explicit :class:`HandState`). The tracker is
+initialised from ``init.json``'s keypoints — a fit of the hand model, the subject's proportions
+included (``fit.fit_keypoints``) — or from an explicit state. All configuration is one frozen
+:class:`TrackerConfig` whose defaults are the thesis's values (Table 3.1, §2.6–2.7).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterator
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxhand import evaluate, fit
+from jaxhand import hand as H
+from jaxhand.camera import Intrinsics, depth_to_points
+from jaxhand.hypotheses import HypothesisConfig
+from jaxhand.segment import SegmentConfig, Segmenter
+from jaxhand.step import StepConfig, device_step
+
+__all__ = ["FrameResult", "HandState", "QUALITY_COLUMNS", "Tracker", "TrackerConfig"]
+
+QUALITY_COLUMNS = (
+    "n_points",
+    "outlier_share",
+    "mean_residual_mm",
+    "log_joint",
+    "no_data",
+    "collision_ran",
+    "low_quality",
+    "host_ms",
+    "device_ms",
+    "segment_flags",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackerConfig:
+    """Everything that configures a run (frozen, hashable; recorded in ``run.json``).
+
+    ``step``: hypotheses (counts and ranges), evidence σs and patches, compatibility σs and
+    windows, collision correction — the device step's static configuration (``StepConfig``);
+    ``segment``: the host segmentation's parameters; ``fit_shape``: calibrate the hand's
+    proportions from the initial keypoints; ``skin_training_frames``: frames used to train the
+    skin model before tracking (§2.8); ``low_quality_outlier_share``: frames whose outlier share
+    exceeds it are flagged ``low_quality``; ``seed``: the host RANSAC's random seed (reseeded
+    per frame from it and the frame's index, so that a resumed run repeats an uninterrupted one).
+    """
+
+    step: StepConfig = StepConfig()
+    segment: SegmentConfig = SegmentConfig()
+    fit_shape: bool = True
+    skin_training_frames: int = 30
+    low_quality_outlier_share: float = 0.5
+    seed: int = 0
+
+    @classmethod
+    def with_hypotheses(
+        cls, n_directions: int, n_twists: int, n_positions: int, **kwargs
+    ) -> TrackerConfig:
+        """The thesis's configuration with other hypothesis counts (e.g. small N for tests)."""
+        hyp = HypothesisConfig(
+            n_directions=n_directions, n_twists=n_twists, n_positions=n_positions
+        )
+        step = dataclasses.replace(kwargs.pop("step", StepConfig()), hypotheses=hyp)
+        return cls(step=step, **kwargs)
+
+    def to_dict(self) -> dict:
+        return _asdict(self)
+
+
+def _asdict(obj):
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _asdict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [_asdict(x) for x in obj]
+    return obj
+
+
+class HandState(eqx.Module):
+    """The tracker's state between frames: the 16 part poses and the kinematic angles (15, 3)
+    of the last frame (the angular windows of §2.6.7 are centred on them)."""
+
+    parts: H.PartPoses
+    angles: jax.Array
+
+    @classmethod
+    def from_parts(cls, parts: H.PartPoses, shape: H.HandShape) -> HandState:
+        parts = H.PartPoses(jnp.asarray(parts.centre, jnp.float32),
+                            jnp.asarray(parts.rotation, jnp.float32))  # fmt: skip
+        angles, _ = H.joint_angles(parts, shape)
+        return cls(parts, angles)
+
+    @classmethod
+    def from_pose(cls, pose: H.KinematicPose, shape: H.HandShape) -> HandState:
+        return cls.from_parts(H.forward(pose, shape), shape)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FrameResult:
+    """One tracked frame. Arrays are NumPy, mm and radians, camera frame.
+
+    ``centre`` (16, 3) and ``rotation`` (16, 3, 3) the part poses; ``keypoints`` (21, 3);
+    ``angles`` (15, 3) (f, a, t) per joint (``hand.ANGLE_COLUMNS`` order) and ``valid`` (15,);
+    ``arm`` (3, 3) shoulder, elbow, wrist (NaN if the arm fit failed); ``quality`` the figures
+    of ``QUALITY_COLUMNS``; ``flags`` the names of the flags that are set.
+    """
+
+    position: int
+    frame: int
+    time: float
+    centre: np.ndarray
+    rotation: np.ndarray
+    keypoints: np.ndarray
+    angles: np.ndarray
+    valid: np.ndarray
+    arm: np.ndarray
+    quality: dict
+    flags: tuple[str, ...]
+
+    def angle(self, name: str) -> float:
+        """One angle by its DESIGN.md column name, e.g. ``index_mcp_flexion``."""
+        return float(self.angles.reshape(-1)[H.ANGLE_COLUMNS.index(name)])
+
+
+class Tracker:
+    """Tracks a hand through a recording (module doc).
+
+    ``shape`` / ``limits`` default to the adult hand and the widened joint limits; with
+    ``config.fit_shape`` the shape is replaced by the fit to ``init.json`` when tracking starts
+    from it.
+    """
+
+    def __init__(
+        self,
+        config: TrackerConfig | None = None,
+        *,
+        shape: H.HandShape | None = None,
+        limits: H.JointLimits | None = None,
+    ) -> None:
+        self.config = TrackerConfig() if config is None else config
+        self.shape = H.HandShape.default() if shape is None else shape
+        self.limits = H.JointLimits.default() if limits is None else limits
+        self.segmenter: Segmenter | None = None
+        self.intrinsics: Intrinsics | None = None
+
+    # ------------------------------------------------------------------ initialisation
+
+    def state_from_keypoints(self, keypoints_mm) -> HandState:
+        """Fit the hand model to 21 keypoints (mm) and start from it; with ``fit_shape`` the
+        fitted proportions become this tracker's shape."""
+        kp = np.asarray(keypoints_mm, np.float32)
+        result = fit.fit_keypoints(kp, self.shape, limits=self.limits,
+                                   fit_shape=self.config.fit_shape)  # fmt: skip
+        if self.config.fit_shape:
+            self.shape = result.shape
+        return HandState.from_pose(result.pose, self.shape)
+
+    def prepare(self, recording, *, train_skin: bool = True) -> HandState:
+        """Set up the host segmentation for ``recording`` (its camera; the skin model trained on
+        its first frames, §2.8) and return the initial state from its ``init.json``."""
+        init = recording.init
+        if init is None:
+            raise ValueError(
+                f"{recording.path}: no init.json; give an initial state "
+                "(Tracker.state_from_keypoints or HandState) to track without one"
+            )
+        state = self.state_from_keypoints(init["keypoints_mm"])
+        self._new_segmenter(recording.intrinsics, init["keypoints_mm"])
+        if train_skin and recording.has_color and self.config.skin_training_frames > 0:
+            n = min(self.config.skin_training_frames, len(recording))
+            self.segmenter.train_skin(recording[i] for i in range(n))
+            self.segmenter.set_init(init["keypoints_mm"])
+        return state
+
+    def _new_segmenter(self, intrinsics: Intrinsics, init_keypoints=None) -> None:
+        self.intrinsics = intrinsics
+        self.segmenter = Segmenter(
+            intrinsics,
+            config=self.config.segment,
+            init_keypoints=init_keypoints,
+            seed=self.config.seed,
+        )
+
+    def _segment(self, frame, hand_point):
+        self.segmenter.rng = np.random.default_rng([self.config.seed, int(frame.index)])
+        return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float))
+
+    def replay_segmentation(self, frame, hand_point) -> None:
+        """Run only the host segmentation of an already tracked frame, to bring the segmenter's
+        memory (table plane, arm) to where an uninterrupted run has it (used by resume)."""
+        self._segment(frame, hand_point)
+
+    # ------------------------------------------------------------------ one frame
+
+    def step(self, state: HandState, frame, *, position: int | None = None):
+        """Track one ``jaxhand.io.Frame`` from ``state``: (new state, FrameResult).
+
+        The hand point for segmentation is the previous palm (§2.1's replacement, see
+        ``jaxhand.segment.hand_points``). Never raises for bad frame data: a frame without
+        depth near the hand keeps the previous pose and is flagged ``no_data``.
+        """
+        if self.segmenter is None:
+            raise RuntimeError("call Tracker.prepare(recording) (or track) before step")
+        t0 = time.perf_counter()
+        seg = self._segment(frame, state.parts.centre[0])
+        t1 = time.perf_counter()
+        out = device_step(state.parts, state.angles, seg.observation, self.shape, self.limits,
+                          self.intrinsics, self.config.step)  # fmt: skip
+        out = jax.device_get(out)
+        t2 = time.perf_counter()
+        centre, rotation = np.asarray(out.parts.centre), np.asarray(out.parts.rotation)
+        points = depth_to_points(np.where(seg.hand_mask, frame.depth_mm, 0), self.intrinsics)
+        points = points[seg.hand_mask & (frame.depth_mm > 0)]
+        parts = H.PartPoses(centre, rotation)
+        if len(points):
+            dist = np.abs(evaluate.model_distance(points, parts, self.shape))
+            outlier = float(np.mean(dist > evaluate.OUTLIER_MM))
+            residual = float(np.mean(dist))
+        else:
+            outlier = residual = float("nan")
+        no_data = bool(out.no_data)
+        low = bool(no_data or not outlier <= self.config.low_quality_outlier_share)
+        t3 = time.perf_counter()
+        quality = {
+            "n_points": int(len(points)),
+            "outlier_share": outlier,
+            "mean_residual_mm": residual,
+            "log_joint": float(out.log_joint),
+            "no_data": int(no_data),
+            "collision_ran": int(bool(out.collision_ran)),
+            "low_quality": int(low),
+            "host_ms": 1e3 * ((t1 - t0) + (t3 - t2)),
+            "device_ms": 1e3 * (t2 - t1),
+            "segment_flags": " ".join(seg.flags),
+        }
+        flags = tuple(
+            name for name, on in (("no_data", no_data), ("collision_corrected",
+                                  bool(out.collision_ran)), ("low_quality", low)) if on
+        )  # fmt: skip
+        arm = np.asarray(seg.observation.arm, float)
+        result = FrameResult(
+            position=-1 if position is None else position,
+            frame=int(frame.index),
+            time=float(frame.timestamp),
+            centre=centre,
+            rotation=rotation,
+            keypoints=np.asarray(out.keypoints),
+            angles=np.asarray(out.angles),
+            valid=np.asarray(out.valid),
+            arm=arm,
+            quality=quality,
+            flags=flags,
+        )
+        return HandState(out.parts, out.angles), result
+
+    # ------------------------------------------------------------------ a recording
+
+    def track(
+        self, recording, *, state: HandState | None = None, start: int = 0, stop: int | None = None
+    ) -> Iterator[FrameResult]:
+        """Yield a :class:`FrameResult` for each frame ``start`` ≤ position < ``stop``.
+
+        Without ``state`` the tracker starts from the recording's ``init.json`` (which must
+        describe frame ``start``'s hand) after training the skin model.
+        """
+        if state is None:
+            state = self.prepare(recording)
+        elif self.segmenter is None or self.intrinsics != recording.intrinsics:
+            self._new_segmenter(recording.intrinsics)
+            self.segmenter.last_hand_point = np.asarray(state.parts.centre[0], float)
+        stop = len(recording) if stop is None else min(stop, len(recording))
+        for position in range(start, stop):
+            state, result = self.step(state, recording[position], position=position)
+            yield result
