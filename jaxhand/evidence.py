@@ -192,6 +192,7 @@ def _terms(M, data: _DataPatch, w: float, cfg: EvidenceConfig):
     return jnp.where(use, delta, 0.0), hit.astype(jnp.float32), use.astype(jnp.float32)
 
 
+@jax.custom_jvp
 def _sums(*xs):
     """Sums over the last two (pixel) axes as one variadic reduction: XLA then computes the
     model and all terms in a single fused loop per hypothesis, storing nothing per pixel (with
@@ -200,6 +201,13 @@ def _sums(*xs):
     dims = (xs[0].ndim - 2, xs[0].ndim - 1)
     add = lambda a, b: tuple(p + q for p, q in zip(a, b, strict=True))  # noqa: E731
     return jax.lax.reduce(xs, zeros, add, dims)
+
+
+@_sums.defjvp
+def _sums_jvp(primals, tangents):
+    # the sum is linear; written out because JAX's variadic reduce has no working JVP (symbolic
+    # zeros) nor transpose rule
+    return _sums(*primals), tuple(jnp.sum(t, axis=(-2, -1)) for t in tangents)
 
 
 def _log_phi(sums, eps, cfg: EvidenceConfig):
