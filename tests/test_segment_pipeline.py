@@ -115,3 +115,36 @@ def test_hand_resting_on_the_table_is_kept():
     r0 = Segmenter(KINECT_V1, config=cfg, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
     assert _iou(r.hand_mask, s["hand"]) > _iou(r0.hand_mask, s["hand"]) + 0.01
     assert _iou(r.hand_mask, s["hand"]) > 0.95
+
+
+def _straight_arm_frame(shift_mm):
+    """A straight forearm with a flat hand at its end, moved ``shift_mm`` along the arm."""
+    from test_segment_scenes import compose, hit_capsule, hit_ellipsoid, rays
+
+    R = rays(KINECT_V1)
+    v = np.array([0.6, -0.8, 0.0])
+    wrist = np.array([0.0, 0.0, 1200.0]) + shift_mm * v
+    elbow = wrist - 250.0 * v
+    palm = wrist + 45.0 * v
+    rot = np.stack([v, np.cross([0.0, 0.0, -1.0], v), [0.0, 0.0, -1.0]], axis=1)
+    depth, _ = compose(
+        hit_capsule(R, elbow, wrist, 33.0), hit_ellipsoid(R, palm, rot, [70, 45, 15])
+    )
+    kp = np.zeros((21, 3))
+    kp[0], kp[9] = wrist, 2 * palm - wrist
+    return Frame(index=0, timestamp=0.0, depth_mm=np.round(depth)), kp, palm
+
+
+def test_hand_point_follows_the_data_without_a_tracker():
+    """A straight arm gives no elbow: without a tracker, the next hand point comes from a
+    mean-shift step over the data (offset calibrated on the init frame), so it follows a hand
+    that slides along the arm instead of staying where it was."""
+    f0, kp0, palm0 = _straight_arm_frame(0.0)
+    seg = Segmenter(KINECT_V1, init_keypoints=kp0, seed=0)
+    r0 = seg.segment(f0)
+    assert r0.arm.ok and r0.arm.straight
+    for shift in (15.0, 30.0, 45.0):
+        f, _, palm = _straight_arm_frame(shift)
+        r = seg.segment(f)
+    assert np.linalg.norm(r.next_hand_point - palm) < 12.0
+    assert np.linalg.norm(r.next_hand_point - palm0) > 30.0

@@ -128,7 +128,7 @@ class Segmenter:
         self.last_shoulder: np.ndarray | None = None
         self.last_arm: ArmFit | None = None
         self._last_dir: np.ndarray | None = None
-        self._shift_offset = 0.0  # mm along the forearm from the mean-shift point to the palm
+        self._shift_offset = (0.0, 0.0)  # mean-shift point to palm, mm: along forearm, sight
         self._init_wrist: np.ndarray | None = None
         if init_keypoints is not None:
             self.set_init(init_keypoints)
@@ -382,26 +382,51 @@ class Segmenter:
         near = pts[np.linalg.norm(pts - hp, axis=1) < 0.5 * self.config.max_hand_mm]
         return near.mean(axis=0) if len(near) >= self.config.min_hand_points else None
 
-    def _follow(self, depth, region, hp, v):
-        """Next hand point without a tracker: one mean-shift step of the hand point over the
-        region's points (hand and end of the forearm), corrected by the offset along the
-        forearm ``v`` between where the mean shift settles and the palm, measured on the
-        ``init.json`` frame (0 without one)."""
-        _, _, pts = region_points(depth, region, self.intrinsics)
-        off = self._shift_offset * v if v is not None else np.zeros(3)
-        g = self._ball_centroid(pts, hp - off)
-        return hp if g is None else g + off
+    @staticmethod
+    def _offset_axes(g, v):
+        """Unit forearm direction v and the line of sight at g made perpendicular to it."""
+        ray = g / max(np.linalg.norm(g), 1e-9)
+        ray = ray - (ray @ v) * v
+        return v, ray / max(np.linalg.norm(ray), 1e-9)
 
-    def _settle_offset(self, depth, region, palm, v, iterations: int = 8) -> float:
-        """Offset (mm, along ``v``) from the settled mean-shift point to the known palm."""
-        _, _, pts = region_points(depth, region, self.intrinsics)
-        g = palm
+    def _settle(self, pts, g, iterations: int = 8):
+        """Mean-shift g over pts until it moves less than 0.5 mm (None if it runs out of data)."""
         for _ in range(iterations):
             new = self._ball_centroid(pts, g)
             if new is None:
-                return 0.0
+                return None
+            done = np.linalg.norm(new - g) < 0.5
             g = new
-        return float((palm - g) @ v)
+            if done:
+                break
+        return g
+
+    def _follow(self, depth, region, hp, v):
+        """Next hand point without a tracker: the hand point mean-shifted over the region's
+        points (hand and end of the forearm) until it settles, plus the offset from the settled
+        point to the palm along the forearm ``v`` and the line of sight, measured on the
+        ``init.json`` frame (none without one)."""
+        _, _, pts = region_points(depth, region, self.intrinsics)
+        a, b = self._shift_offset
+        if v is None:
+            a = b = 0.0
+            v = np.array([1.0, 0.0, 0.0])
+        e1, e2 = self._offset_axes(hp, v)
+        g = self._settle(pts, hp - a * e1 - b * e2)
+        if g is None:
+            return hp
+        e1, e2 = self._offset_axes(g, v)
+        return g + a * e1 + b * e2
+
+    def _settle_offset(self, depth, region, palm, v) -> tuple[float, float]:
+        """Offset (mm along the forearm, along the line of sight) from the settled mean-shift
+        point to the known palm."""
+        _, _, pts = region_points(depth, region, self.intrinsics)
+        g = self._settle(pts, palm)
+        if g is None:
+            return (0.0, 0.0)
+        e1, e2 = self._offset_axes(g, v)
+        return (float((palm - g) @ e1), float((palm - g) @ e2))
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is
