@@ -30,7 +30,8 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         out = make_recording(args.motion, args.out, frames=args.frames, seed=args.seed,
-                             hand_scale=args.hand_scale, overwrite=args.overwrite)  # fmt: skip
+                             hand_scale=args.hand_scale, overwrite=args.overwrite,
+                             first=args.first)  # fmt: skip
     except FileExistsError as e:
         print(f"jaxhand synth: error: {e}", file=sys.stderr)
         return 2
@@ -104,8 +105,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rec = out / "recording"
     res = out / "result"
-    print(f"1/3 synthesising a {args.frames}-frame 'reach' recording -> {rec}")
-    make_recording("reach", rec, frames=args.frames, seed=args.seed, overwrite=True)
+    print(f"1/3 synthesising the first {args.frames} frames of a 'reach' recording -> {rec}")
+    make_recording("reach", rec, first=args.frames, seed=args.seed, overwrite=True)
     print(f"2/3 tracking it at {args.hypotheses} hypotheses per part -> {res}")
     track_recording(rec, res, config=_tracker_config(args), progress=not args.quiet)
     print("3/3 evaluating against the ground truth")
@@ -157,6 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="number of frames at 30 fps (default: the motion's own length)",
+    )
+    synth.add_argument(
+        "--first",
+        type=int,
+        default=None,
+        help="write only the first K frames (the movement at its own speed, cut short)",
     )
     synth.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes)")
     synth.add_argument(

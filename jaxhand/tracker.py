@@ -216,9 +216,9 @@ class Tracker:
         t0 = time.perf_counter()
         seg = self._segment(frame, state.parts.centre[0])
         t1 = time.perf_counter()
-        out = device_step(state.parts, state.angles, seg.observation, self.shape, self.limits,
+        dev = device_step(state.parts, state.angles, seg.observation, self.shape, self.limits,
                           self.intrinsics, self.config.step)  # fmt: skip
-        out = jax.device_get(out)
+        out = jax.device_get(dev)
         t2 = time.perf_counter()
         centre, rotation = np.asarray(out.parts.centre), np.asarray(out.parts.rotation)
         points = depth_to_points(np.where(seg.hand_mask, frame.depth_mm, 0), self.intrinsics)
@@ -263,7 +263,7 @@ class Tracker:
             quality=quality,
             flags=flags,
         )
-        return HandState(out.parts, out.angles), result
+        return HandState(dev.parts, dev.angles), result  # stays on the device
 
     # ------------------------------------------------------------------ a recording
 

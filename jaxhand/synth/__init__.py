@@ -169,12 +169,15 @@ def make_recording(
     overwrite: bool = False,
     intrinsics: Intrinsics = KINECT_V1,
     sensor_model: KinectV1 | None = None,
+    first: int | None = None,
 ) -> Path:
     """Generate the recording of ``motion`` (one of ``MOTIONS``) into folder ``out``.
 
     ``frames`` defaults to ``DEFAULT_FRAMES[motion]`` (30 frames/s; the whole movement is
-    always played, so fewer frames make it faster); ``hand_scale`` multiplies the 185 mm hand
-    length (default: seeded in [0.88, 1.12]). Returns the folder.
+    always played, so fewer frames make it faster); ``first`` writes only the first ``first``
+    frames of it (the movement at its own speed, cut short: short tests and demos);
+    ``hand_scale`` multiplies the 185 mm hand length (default: seeded in [0.88, 1.12]).
+    Returns the folder.
     """
     from jaxhand.hand import ANGLE_COLUMNS
     from jaxhand.io import RecordingWriter
@@ -188,6 +191,11 @@ def make_recording(
     sc, subject = make_scene(seed, hand_scale, intrinsics)
     params = subject_motion_params(sc, seed)
     mfs = motions.motion_frames(motion, n, params)
+    if first is not None:
+        if int(first) < 1:
+            raise ValueError(f"first must be >= 1, got {first}")
+        mfs = mfs[: int(first)]
+    n_motion, n = n, len(mfs)
     out = Path(out)
     kps = np.zeros((n, 21, 3), np.float32)
     angs = np.zeros((n, 15, 3), np.float32)
@@ -224,6 +232,7 @@ def make_recording(
         "motion": motion,
         "seed": int(seed),
         "frames": n,
+        "frames_of_motion": n_motion,
         "fps": FPS,
         **subject,
         "sensor": sensor_model.to_dict(),

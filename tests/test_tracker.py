@@ -1,0 +1,122 @@
+"""The tracker end to end on short synthetic recordings, at small N (the big settings live in
+benchmarks/)."""
+
+import dataclasses
+
+import jax
+import jax.monitoring
+import numpy as np
+import pytest
+
+from jaxhand.io import open_recording
+from jaxhand.run import track_recording
+from jaxhand.synth import make_recording
+from jaxhand.tracker import Tracker, TrackerConfig
+
+CONFIG = TrackerConfig.with_hypotheses(7, 3, 27, skin_training_frames=4)
+FRAMES = 6
+STATED_ERROR_MM = 15.0  # mean keypoint error of the short raised-hand sequence at N = 567
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "abduction"
+    make_recording("abduction", path, first=FRAMES, seed=1)
+    return open_recording(path)
+
+
+@pytest.fixture(scope="module")
+def tracked(recording):
+    """Track every frame; count XLA compilations after the first frame."""
+    compiles = []
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        tracker = Tracker(CONFIG)
+        state = tracker.prepare(recording)
+        state, first = tracker.step(state, recording[0], position=0)
+        at_first = len(compiles)
+        results = [first]
+        for i in range(1, len(recording)):
+            state, r = tracker.step(state, recording[i], position=i)
+            results.append(r)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    return results, at_first, len(compiles) - at_first
+
+
+def test_step_compiles_once(tracked):
+    results, at_first, after_first = tracked
+    assert len(results) == FRAMES
+    assert at_first > 0  # the listener sees compilations (the fit's and the step's)
+    assert after_first == 0  # the first frame compiled the step; no frame after it
+
+
+def test_short_recording_stays_within_stated_error(tracked, recording):
+    results, _, _ = tracked
+    gt = recording.groundtruth_keypoints()
+    err = np.array([np.linalg.norm(r.keypoints - gt[r.position], axis=-1).mean() for r in results])
+    assert np.all(np.isfinite(err))
+    assert err.mean() < STATED_ERROR_MM, err
+    r = results[-1]
+    assert r.angles.shape == (15, 3) and r.keypoints.shape == (21, 3)
+    assert np.isfinite(r.angle("index_mcp_flexion"))
+    assert 0.0 <= r.quality["outlier_share"] <= 1.0 and r.quality["n_points"] > 100
+    assert np.isfinite(r.arm[1:]).all()  # elbow and wrist (the shoulder may be out of view)
+
+
+def test_frame_of_zeros_is_flagged_not_fatal(recording):
+    tracker = Tracker(CONFIG)
+    state = tracker.prepare(recording)
+    state, first = tracker.step(state, recording[0], position=0)
+    zero = dataclasses.replace(recording[1], depth_mm=np.zeros_like(recording[1].depth_mm))
+    state2, res = tracker.step(state, zero, position=1)
+    assert "no_data" in res.flags and res.quality["no_data"] == 1
+    np.testing.assert_allclose(res.centre, first.centre)  # the pose is kept
+    _, after = tracker.step(state2, recording[2], position=2)
+    assert "no_data" not in after.flags
+
+
+def _result_files(out):
+    names = ["angles.csv", "keypoints.csv", "arm.csv", "keypoints.npy"]
+    data = {n: (out / n).read_bytes() for n in names}
+    z = np.load(out / "parts.npz")
+    data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
+    q = (out / "quality.csv").read_text().splitlines()
+    # timings differ between runs; everything else must not
+    cols = q[0].split(",")
+    keep = [i for i, c in enumerate(cols) if c not in ("host_ms", "device_ms")]
+    data["quality"] = [[row.split(",")[i] for i in keep] for row in q]
+    return data
+
+
+def test_interrupted_and_resumed_equals_uninterrupted(recording, tmp_path, monkeypatch):
+    track_recording(recording, tmp_path / "a", config=CONFIG, progress=False)
+    step = Tracker.step
+
+    def interrupted(self, state, frame, *, position=None):
+        if position == 3:
+            raise KeyboardInterrupt  # Ctrl-C during the fourth frame
+        return step(self, state, frame, position=position)
+
+    monkeypatch.setattr(Tracker, "step", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        track_recording(recording, tmp_path / "b", config=CONFIG, progress=False)
+    monkeypatch.setattr(Tracker, "step", step)
+    assert len((tmp_path / "b" / "angles.csv").read_text().splitlines()) == 1 + 3
+    run = track_recording(recording, tmp_path / "b", config=CONFIG, resume=True, progress=False)
+    assert run["frames_done"] == FRAMES
+    assert _result_files(tmp_path / "a") == _result_files(tmp_path / "b")
+
+
+def test_recording_without_init_is_a_clear_error(tmp_path):
+    from jaxhand.camera import KINECT_V1
+    from jaxhand.io import write_recording
+
+    write_recording(tmp_path / "r", [np.full((480, 640), 1000.0, np.float32)], KINECT_V1)
+    with pytest.raises(ValueError, match="init.json"):
+        Tracker(CONFIG).prepare(open_recording(tmp_path / "r"))
