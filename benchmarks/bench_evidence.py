@@ -46,13 +46,12 @@ SHAPE = H.HandShape.default()
 PARTS = H.forward(H.KinematicPose.rest(wrist=(0.0, 60.0, 1200.0)), SHAPE)
 
 
-def make_step(hcfg: hy.HypothesisConfig, ecfg: E.EvidenceConfig):
-    @jax.jit
+def make_step(hcfg: hy.HypothesisConfig, ecfg: E.EvidenceConfig, options=None):
     def step(prev: H.PartPoses, obs):
         hyp = hy.generate(prev, hcfg)
         return E.log_evidence(hyp, obs, SHAPE, KINECT_V1, ecfg)
 
-    return step
+    return jax.jit(step, compiler_options=options)
 
 
 def timed(fn, *args, repeats: int):
@@ -123,34 +122,39 @@ def main() -> None:
     print(f"evidence config: finger patches {ecfg.finger_patch}, palm {ecfg.palm_patch} px")
 
     sweep = [(20, 5, 81)] if args.quick else [(7, 3, 7), (20, 5, 9), (20, 5, 27), (20, 5, 81)]
-    print(f"\n{'N':>6} {'D×T×P':>10} {'compile s':>10} {'wall med s':>11} {'wall min s':>11} "
-          f"{'cpu med s':>10} {'XLA temp MB':>12}")  # fmt: skip
+    print(f"\n{'options':>8} {'N':>6} {'D×T×P':>10} {'compile s':>10} {'wall med s':>11} "
+          f"{'wall min s':>11} {'cpu med s':>10} {'XLA temp MB':>12}")  # fmt: skip
     results = {}
-    for D, T, P in sweep:
+    runs = [(None, shape) for shape in sweep] + [("cpu", shape) for shape in sweep]
+    for opt, (D, T, P) in runs:
         hcfg = hy.HypothesisConfig(n_directions=D, n_twists=T, n_positions=P)
-        step = make_step(hcfg, ecfg)
+        step = make_step(hcfg, ecfg, E.CPU_COMPILER_OPTIONS if opt else None)
         t0 = time.perf_counter()
         compiled = step.lower(PARTS, obs).compile()
         compile_s = time.perf_counter() - t0
         mem = compiled.memory_analysis()
         temp = getattr(mem, "temp_size_in_bytes", float("nan")) / 2**20 if mem else float("nan")
         _, walls, cpus = timed(compiled, PARTS, obs, repeats=repeats)
-        results[hcfg.n] = (step, hcfg)
-        print(f"{hcfg.n:>6} {f'{D}×{T}×{P}':>10} {compile_s:>10.2f} {np.median(walls):>11.3f} "
-              f"{walls.min():>11.3f} {np.median(cpus):>10.3f} {temp:>12.1f}")  # fmt: skip
+        results[opt, hcfg.n] = hcfg
+        dtp = f"{D}×{T}×{P}"
+        print(f"{opt or 'default':>8} {hcfg.n:>6} {dtp:>10} {compile_s:>10.2f} "
+              f"{np.median(walls):>11.3f} {walls.min():>11.3f} {np.median(cpus):>10.3f} "
+              f"{temp:>12.1f}")  # fmt: skip
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"process peak RSS so far: {peak:.0f} MB (includes compilation)")
 
     # ------------------------------------------------------------------ NumPy reference
-    step, hcfg = results[8100]
+    hcfg = results[None, 8100]
     hyp = jax.jit(hy.generate, static_argnums=1)(PARTS, hcfg)
-    le = np.asarray(make_step(hcfg, E.EvidenceConfig(normalize=False))(PARTS, obs))
+    raw = E.EvidenceConfig(normalize=False)
+    le = np.asarray(make_step(hcfg, raw)(PARTS, obs))
+    le_fast = np.asarray(make_step(hcfg, raw, E.CPU_COMPILER_OPTIONS)(PARTS, obs))
     fc = np.asarray(hyp.flat_centre(), np.float64)
     fr = np.asarray(hyp.flat_rotation(), np.float64)
     bound = np.asarray(R.bound_radius(SHAPE, ecfg.tip_extension_mm))
     rng = np.random.default_rng(0)
     k_samples = args.numpy_samples
-    t_total, errs = 0.0, []
+    t_total, errs, errs_fast = 0.0, [], []
     for k in range(16):
         size = ecfg.palm_patch if k == 0 else ecfg.finger_patch[k - 1]
         z0 = float(PARTS.centre[k, 2])
@@ -160,10 +164,15 @@ def main() -> None:
         ref = [np_patch_log_phi(k, fc[k, n], fr[k, n], obs, ecfg, stride) for n in ns]
         t_total += time.perf_counter() - t0
         errs.append(np.max(np.abs(np.array(ref) - le[k, ns])))
+        errs_fast.append(np.max(np.abs(np.array(ref) - le_fast[k, ns])))
     per_hyp = t_total / (16 * k_samples)
     print(f"\nNumPy reference, {k_samples} hypotheses × 16 parts, one at a time: {t_total:.2f} s "
           f"({per_hyp * 1e3:.2f} ms a hypothesis); max |log φ_numpy − log φ_jax| = "
-          f"{max(errs):.2e}")  # fmt: skip
+          f"{max(errs):.2e} (default), {max(errs_fast):.2e} (cpu options)")  # fmt: skip
+    rel = np.abs(le_fast - le) / np.maximum(1.0, np.abs(le))
+    print(f"cpu options vs default over all 16 × 8100: median rel. diff {np.median(rel):.1e}, "
+          f"share > 1e-3: {np.mean(rel > 1e-3):.1e}, max {rel.max():.1e}; per-part argmax equal: "
+          f"{bool(np.all(le_fast.argmax(1) == le.argmax(1)))}")  # fmt: skip
     print(
         f"NumPy reference extrapolated to 16 × 8100 hypotheses: {per_hyp * 16 * 8100:.0f} s "
         "a frame (no twist sharing; the JAX step renders a cylinder once for its 5 twists)"

@@ -52,12 +52,30 @@ from jaxhand.hypotheses import Hypotheses
 from jaxhand.observation import HandObservation
 
 __all__ = [
+    "CPU_COMPILER_OPTIONS",
     "EvidenceConfig",
     "FactoredEvidence",
     "log_evidence",
     "log_evidence_factored",
     "pose_log_evidence",
 ]
+
+
+CPU_COMPILER_OPTIONS: dict[str, bool] = {
+    "xla_cpu_enable_fast_math": True,
+    "xla_cpu_fast_math_honor_infs": True,
+    "xla_cpu_fast_math_honor_nans": True,
+    "xla_cpu_fast_math_honor_division": True,
+    "xla_cpu_fast_math_honor_functions": True,
+}
+"""Options for ``jax.jit(step, compiler_options=CPU_COMPILER_OPTIONS)`` of a CPU step that
+contains the evidence. They let XLA reassociate float additions, which is what it needs to
+vectorise the per-hypothesis pixel sums (about 3× faster at N = 8100 on our 2-core machine);
+infinities, NaNs, division and math functions stay IEEE-exact, which the ray kernels rely on.
+The sums then round differently: on the benchmark's frame log φ differs from the default
+compilation by a median of 2e-6 relative, the best 100 hypotheses of each part by < 1e-3 (the
+argmax of every part is the same), and about 1 in 4000 hypotheses by up to a few % (a
+silhouette pixel that flips). Ignored by other backends."""
 
 
 @dataclasses.dataclass(frozen=True)

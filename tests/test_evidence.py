@@ -192,6 +192,21 @@ def test_twist_sharing_and_factored_shape(hand_obs, hyp):
     assert np.any(per[0, :, 0] != per[0, :, 1])  # the palm is not rotationally symmetric
 
 
+def test_cpu_compiler_options_agree(hand_obs, hyp):
+    """The fast CPU compilation (reassociated sums, IEEE infinities/NaNs/division kept) gives
+    the same evidence up to rounding, and the same best hypotheses."""
+    fast = jax.jit(
+        lambda h, o: E.log_evidence(h, o, SHAPE, KINECT_V1, RAW),
+        compiler_options=E.CPU_COMPILER_OPTIONS,
+    )
+    a = np.asarray(_evidence(hyp, hand_obs, SHAPE, intrinsics=KINECT_V1, cfg=RAW))
+    b = np.asarray(fast(hyp, hand_obs))
+    assert np.all(np.isfinite(b))
+    np.testing.assert_array_equal(a.argmax(axis=1), b.argmax(axis=1))
+    rel = np.abs(a - b) / np.maximum(1.0, np.abs(a))
+    assert np.median(rel) < 1e-4 and np.mean(rel > 1e-3) < 0.01
+
+
 def test_empty_patch_and_off_crop(hand_obs):
     """A hypothesis whose model has no pixel (behind the camera) gets the finite 'empty' value;
     one far off the crop has model pixels without data: finite and bad."""
