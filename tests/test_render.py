@@ -359,3 +359,64 @@ def test_bound_radius_contains_the_part():
     p = u / np.linalg.norm(u, axis=1, keepdims=True) * a
     p = p[np.abs(p[:, 0]) <= h]
     assert np.linalg.norm(p, axis=1).max() <= b[0] + 1e-4
+
+
+def test_patch_plane_matches_patch_rays():
+    rows = jnp.arange(5, dtype=jnp.int32) * 2 - 3
+    cols = jnp.arange(4, dtype=jnp.int32) + 60
+    origin = jnp.array([100, 50], jnp.int32)
+    rays = np.asarray(R.patch_rays(rows, cols, origin, KINECT_V1))
+    x, y, vv = (np.asarray(a) for a in R.patch_plane(rows, cols, origin, KINECT_V1))
+    xb, yb = np.broadcast_arrays(x, y)
+    np.testing.assert_allclose(rays[..., 0], xb, rtol=1e-6)
+    np.testing.assert_allclose(rays[..., 1], yb, rtol=1e-6)
+    np.testing.assert_allclose(np.sum(rays**2, axis=-1), vv, rtol=1e-6)
+
+
+PALM_HALF = 0.5 * float(SHAPE.lengths[0])
+_palm_grad = jax.jit(
+    jax.grad(
+        lambda c, Rm, ray, axes: jnp.where(
+            jnp.isfinite(d := R.ray_palm(ray, c, Rm, axes, PALM_HALF)), d, 0.0
+        ),
+        argnums=(0, 1),
+    )
+)
+_ray_palm1 = jax.jit(R.ray_palm)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.floats(0, 2 * np.pi), st.floats(-1, 1), st.floats(0, 2 * np.pi), st.floats(0, 2 * np.pi))
+def test_palm_grazing_rays_property(theta, cphi, r, beta):
+    """Rays found by bisection right at the palm's silhouette (grazing the ellipsoid or an edge of
+    an end plane), in a random direction from the centre: depth within the NumPy reference where
+    both hit, and finite gradients on both sides of the silhouette."""
+    phi = np.arcsin(cphi)
+    Rm = np.asarray(H.PartPoses.from_euler(jnp.zeros(3), jnp.array([theta, phi, r])).rotation)
+    centre = np.array([15.0, -10.0, 1000.0])
+    axes = np.asarray(SHAPE.palm_axes)
+    h = PALM_HALF
+    c_img = centre[:2] / centre[2]
+    step = np.array([np.cos(beta), np.sin(beta)])
+
+    def ray_at(s):
+        return np.array([*(c_img + s * step), 1.0])
+
+    lo, hi = 0.0, 0.2  # hit at the centre, miss 200 mm off at 1 m
+    assert np.isfinite(np_palm(ray_at(lo)[None], centre, Rm, axes, h)[0])
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if np.isfinite(np_palm(ray_at(mid)[None], centre, Rm, axes, h)[0]):
+            lo = mid
+        else:
+            hi = mid
+    args = (jnp.asarray(centre, jnp.float32), jnp.asarray(Rm, jnp.float32))
+    for s in (lo, hi, lo - 1e-5, hi + 1e-5):
+        ray = jnp.asarray(ray_at(s), jnp.float32)
+        g = _palm_grad(*args, ray, jnp.asarray(axes))
+        assert all(np.all(np.isfinite(np.asarray(x))) for x in g)
+    inner = ray_at(lo - 1e-4)
+    dj = float(_ray_palm1(jnp.asarray(inner, jnp.float32), *args, jnp.asarray(axes), h))
+    dn = float(np_palm(inner[None], centre, Rm, axes, h)[0])
+    if np.isfinite(dj):
+        assert abs(dj - dn) < 0.5  # 0.1 mm in from the silhouette the surface is steep
