@@ -15,7 +15,8 @@ For one hypothesis the model patch M (``render``) is compared with the data patc
   ``tip_inlier_mm`` of it, and log φ −= (ε/σ_ε)², σ_ε = 0.8;
 * optional (``occlusion=True``), §5.3: a model pixel is occluded when the data lies more than
   ``occlusion_margin_mm`` in front of it; δ̄ is then the mean over the unoccluded model pixels
-  and log φ = −α(δ̄/σ)², α the unoccluded share (0 when the part is wholly occluded).
+  and log φ = −α(δ̄/σ)², α the unoccluded share (so a wholly occluded hypothesis scores 0, the
+  best possible: §5.3's "all hypotheses as likely", which also rewards hiding behind data).
 
 A hypothesis whose patch has no model pixel at all (behind the camera, degenerate) gets
 δ̄ = ``empty_delta_mm`` (default 50 mm, log φ ≈ −312): finite, and as bad as a model lying far
@@ -29,9 +30,14 @@ Twist sharing (§2.6.8): finger evidence is computed once per (part, direction, 
 broadcast over the twists; the palm (not rotationally symmetric) per (direction, twist,
 position). The data patch of position p is gathered once and shared by all directions (the
 patch is placed at the projection of ``centre[:, 0, p]``; our generator's centres do not depend
-on the direction). Only the hit masks are discrete: the evidence is differentiable in the
+on the direction). All hypotheses of a part share one pixel stride, set by the previous pose's
+depth (hypothesis d = 0, p = 0), so that their means are over the same sampling. Only the hit
+masks are discrete: the evidence is differentiable in the
 model depths, and ``jax.grad`` with respect to a pose is finite everywhere (misses, grazing
 rays, parallel rays, empty patches); see ``pose_log_evidence``.
+
+Speed: on CPU, jit the step with ``compiler_options=CPU_COMPILER_OPTIONS`` (about 3× faster,
+see there); ``benchmarks/bench_evidence.py`` measures both.
 """
 
 from __future__ import annotations

@@ -18,18 +18,22 @@ it precedes both exits and lies in front of the camera.
   hemispherical fingertip: the sphere's other half lies inside the cylinder);
 * palm: ellipsoid with semi-axes ``palm_axes`` in the palm frame, cut by x = ±L_palm/2.
 
-Kernels are written for one ray and one primitive and return the depth in mm, ``inf`` on a
-miss (MJX style); patch renders vmap them and store 0 for "no model" (the thesis's M). Every
-division and square root is guarded, so values and gradients are finite at grazing rays, rays
-parallel to an axis, and misses; the gradient of a hit's depth is clamped where the
-discriminant is below ``1e-8`` of its scale (grazing), the only place it is unbounded.
+Kernels (``ray_*``) are written for one ray and one primitive and return the depth in mm,
+``inf`` on a miss (MJX style). The same private code, fed a separable pixel grid instead of one
+ray (``patch_plane``: x a row, y a column of the image plane), renders a whole patch with the
+per-primitive work done once (``finger_depth``, ``palm_depth``); patch renders store 0 for "no
+model" (the thesis's M). Every division and square root is guarded, so values and gradients
+are finite at grazing rays, rays parallel to an axis, and misses; the gradient of a hit's
+depth is clamped where the discriminant is below ``1e-8`` of its scale (grazing), the only
+place it is unbounded.
 
 Patches: a fixed K × K grid of crop pixels (``HandObservation`` crop coordinates: crop pixel
 (row, col) is image pixel (u0 + col, v0 + row)) centred on the projection of the hypothesis'
-centre, with an integer stride per part chosen so that the grid covers the part's bounding
-sphere at the previous frame's depth (stride 1 whenever K is big enough; see
-``patch_stride``). A cylinder's render does not depend on the twist (§2.6.8), so fingers are
-rendered per (part, direction, position) and the palm per (direction, twist, position).
+centre, with an integer stride per part chosen so that the grid covers the projection of the
+part's bounding ball (``bound_radius``, ``projected_extent``) at the previous frame's depth
+(stride 1 whenever K is big enough; see ``patch_stride``). A cylinder's render does not depend
+on the twist (§2.6.8), so fingers are rendered per (part, direction, position) and the palm
+per (direction, twist, position).
 """
 
 from __future__ import annotations
@@ -319,7 +323,9 @@ def patch_plane(rows, cols, origin, intr: Intrinsics):
 def finger_depth(plane, centre, axis, radius, length, tip: bool, extension=None):
     """(K, K) depth of a finger part over a separable patch ``plane`` (:func:`patch_plane`),
     inf on a miss: :func:`ray_finger` for every pixel, with the per-part work done once. For a
-    tip with ``extension`` e, returns (depth, depth of the model e longer) (§2.6.4)."""
+    tip with ``extension`` e, returns (depth, depth of the model e longer) (§2.6.4). Vectors are
+    indexed component-first, so ``centre`` / ``axis`` may also be triples of arrays that
+    broadcast against the plane (a batch of parts in one call)."""
     x, y, vv = plane
     if tip:
         return _fingertip(x, y, vv, centre, axis, radius, length, extension)
@@ -328,7 +334,8 @@ def finger_depth(plane, centre, axis, radius, length, tip: bool, extension=None)
 
 
 def palm_depth(plane, centre, rotation, axes, half_length):
-    """(K, K) depth of the palm over a separable patch: :func:`ray_palm` for every pixel."""
+    """(K, K) depth of the palm over a separable patch: :func:`ray_palm` for every pixel
+    (``rotation[i][j]`` = R_ij; component-first like :func:`finger_depth`)."""
     x, y, vv = plane
     return _palm(x, y, vv, centre, rotation, axes, half_length)
 
