@@ -62,7 +62,15 @@ class StepOutput(eqx.Module):
     no_data: jax.Array
 
 
-@functools.partial(jax.jit, static_argnames=("intrinsics", "config"))
+def _compiler_options():
+    """XLA options of the step: on CPU, fast-math reassociation of float sums (IEEE infinities,
+    NaNs, division and functions kept), ~3× faster evidence; see evidence.CPU_COMPILER_OPTIONS."""
+    return evidence.CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
+
+
+@functools.partial(
+    jax.jit, static_argnames=("intrinsics", "config"), compiler_options=_compiler_options()
+)
 def device_step(
     prev: H.PartPoses,
     prev_angles: jax.Array,
