@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from jaxhand.camera import Intrinsics
+from jaxhand.hand import DEFAULT_HAND_LENGTH_MM
 from jaxhand.observation import DEFAULT_CROP_SIZE, HandObservation, make_observation
 from jaxhand.segment.arm import ArmFit, ArmModel, fit_arm
 from jaxhand.segment.hand_points import (
@@ -130,16 +131,31 @@ class Segmenter:
         self._last_dir: np.ndarray | None = None
         self._shift_offset = (0.0, 0.0)  # mean-shift point to palm, mm: along forearm, sight
         self._init_wrist: np.ndarray | None = None
+        self._arm_base = self.config.arm
         if init_keypoints is not None:
             self.set_init(init_keypoints)
 
     def set_init(self, keypoints_mm) -> None:
         """Use ``init.json``'s keypoints (21, 3) mm for the next frame: its palm centre is the
-        hand point, and its wrist calibrates the forearm length (|wrist − fitted elbow|, kept
-        when within ±25 % of the default) if that frame shows the elbow bent."""
+        hand point; the arm's lengths are scaled by the subject's hand length (wrist to middle
+        fingertip along the bones, over the 185 mm adult default, clipped to ±25 %: forearm and
+        upper-arm lengths grow with hand length, Winter's segment proportions), and its wrist
+        calibrates the forearm length further (|wrist − fitted elbow|, kept when within ±25 % of
+        that) if that frame shows the elbow bent."""
         kp = np.asarray(keypoints_mm, float).reshape(21, 3)
         self.last_hand_point = palm_from_keypoints(kp)
         self._init_wrist = kp[0]
+        chain = kp[[0, 9, 10, 11, 12]]
+        hand_length = float(np.sum(np.linalg.norm(np.diff(chain, axis=0), axis=-1)))
+        if np.isfinite(hand_length) and hand_length > 0:
+            ratio = float(np.clip(hand_length / DEFAULT_HAND_LENGTH_MM, 0.75, 1.25))
+            base = self._arm_base
+            arm = dataclasses.replace(
+                base,
+                lower_length_mm=base.lower_length_mm * ratio,
+                upper_length_mm=base.upper_length_mm * ratio,
+            )
+            self.config = dataclasses.replace(self.config, arm=arm)
 
     # ------------------------------------------------------------------ skin training (§2.8)
 
