@@ -138,10 +138,17 @@ class ResultWriter:
                 )
                 arr[:] = np.nan
             self._arrays[name] = arr
-        self._frame_index = np.full(self.n_frames, -1, np.int64)
         frames_path = self.out / ".frames.npy"
         if mode == "r+" and frames_path.exists():
-            self._frame_index[: self.done] = np.load(frames_path)[: self.done]
+            self._frame_index = np.lib.format.open_memmap(frames_path, mode="r+")
+            if self._frame_index.shape != (self.n_frames,):
+                raise ValueError(f"{frames_path}: shape does not fit this recording")
+            self._frame_index[self.done :] = -1
+        else:
+            self._frame_index = np.lib.format.open_memmap(
+                frames_path, mode="w+", dtype=np.int64, shape=(self.n_frames,)
+            )
+            self._frame_index[:] = -1
         keep = self.done
         self._csv = {
             "angles": _Csv(self.out / "angles.csv", ANGLE_FILE_COLUMNS, resume, keep),
@@ -183,12 +190,12 @@ class ResultWriter:
         for arr in self._arrays.values():
             arr.flush()
         self._frame_index[position] = frame
+        self._frame_index.flush()
         self._csv["angles"].write(frame, t, [*np.asarray(angles).reshape(45), flex])
         self._csv["keypoints"].write(frame, t, kp.reshape(-1))
         self._csv["arm"].write(frame, t, [*arm.reshape(-1), flex])
         self._csv["quality"].write(frame, t, [quality[c] for c in self.quality_columns])
         self.done = position + 1
-        np.save(self.out / ".frames.npy", self._frame_index[: self.done])
         self.run["frames_done"] = self.done
         self._write_run()  # last: a frame counts as done once every file has it
 
@@ -210,7 +217,7 @@ class ResultWriter:
         tmp = self.out / "parts.npz.tmp.npz"
         np.savez(
             tmp,
-            frame=self._frame_index[:n],
+            frame=np.asarray(self._frame_index[:n]),
             centre=np.asarray(self._arrays[".parts_centre"][:n]),
             rotation=np.asarray(self._arrays[".parts_rotation"][:n]),
         )
