@@ -141,7 +141,8 @@ def main() -> None:
             np_s = te + tm
             ratio = np_s / wall
             notes.append(f"N = {hcfg.n}: NumPy evidence {te:.2f} s + dense max-sum {tm:.2f} s; "
-                         f"max relative |log φ numpy − jax| = {err:.1e}; NumPy max-sum configuration "
+                         f"max relative |log φ numpy − jax| = {err:.1e}; NumPy max-sum "
+                         "configuration "
                          f"{best.tolist()}")  # fmt: skip
         print(f"{hcfg.n:>6} {f'{D}×{T}×{P}':>9} {compile_s:>10.1f} {wall:>8.3f} {cpu:>7.3f} "
               f"{temp:>8.0f} {np_s:>9.2f} {ratio:>7.0f}")  # fmt: skip
