@@ -133,6 +133,13 @@ class FrameResult:
         """One angle by its DESIGN.md column name, e.g. ``index_mcp_flexion``."""
         return float(self.angles.reshape(-1)[H.ANGLE_COLUMNS.index(name)])
 
+    @property
+    def elbow_flexion(self) -> float:
+        """Elbow flexion (rad) from the arm fit; NaN when the shoulder or elbow is unknown."""
+        from jaxhand.results import elbow_flexion
+
+        return elbow_flexion(self.arm)
+
 
 class Tracker:
     """Tracks a hand through a recording (module doc).
