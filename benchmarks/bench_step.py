@@ -72,6 +72,19 @@ def timed(fn, repeats):
     return first, np.median(walls), np.median(cpus)
 
 
+def measure_step(hcfg, inputs, limits, repeats):
+    """Compile the device step for ``hcfg`` and time it: (compile s, wall s, CPU s, XLA temp MB)."""
+    intr, shape, parts, angles, obs = inputs
+    cfg = StepConfig(hypotheses=hcfg)
+    t0 = time.perf_counter()
+    compiled = device_step.lower(parts, angles, obs, shape, limits, intr, cfg).compile()
+    compile_s = time.perf_counter() - t0
+    mem = compiled.memory_analysis()
+    temp = getattr(mem, "temp_size_in_bytes", float("nan")) / 2**20 if mem else float("nan")
+    _, wall, cpu = timed(lambda: compiled(parts, angles, obs, shape, limits), repeats)
+    return compile_s, wall, cpu, temp
+
+
 def numpy_step(intr, shape, parts, angles, obs, hcfg, ecfg, limits):
     """Plain NumPy: evidence hypothesis by hypothesis, then dense max-sum on N×N tables."""
     if intr.fx != 525.0:
@@ -126,14 +139,8 @@ def main() -> None:
     notes = []
     for D, T, P in sweep:
         hcfg = hypotheses.HypothesisConfig(n_directions=D, n_twists=T, n_positions=P)
-        cfg = StepConfig(hypotheses=hcfg)
-        lowered = device_step.lower(parts, angles, obs, shape, limits, intr, cfg)
-        t0 = time.perf_counter()
-        compiled = lowered.compile()
-        compile_s = time.perf_counter() - t0
-        mem = compiled.memory_analysis()
-        temp = getattr(mem, "temp_size_in_bytes", float("nan")) / 2**20 if mem else float("nan")
-        _, wall, cpu = timed(lambda c=compiled: c(parts, angles, obs, shape, limits), repeats)
+        inputs = (intr, shape, parts, angles, obs)
+        compile_s, wall, cpu, temp = measure_step(hcfg, inputs, limits, repeats)
         np_s, ratio = float("nan"), float("nan")
         if hcfg.n <= 567:
             te, tm, err, best = numpy_step(intr, shape, parts, angles, obs, hcfg,

@@ -28,7 +28,6 @@ import platform
 import resource
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,12 +66,11 @@ def main() -> None:
     import numpy as np
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from bench_step import frame_inputs, numpy_step, timed
+    from bench_step import frame_inputs, measure_step, numpy_step
 
     from jaxhand import hand as H
     from jaxhand import hypotheses
     from jaxhand.evidence import EvidenceConfig
-    from jaxhand.step import StepConfig, device_step
 
     out = Path(args.out) if args.out else ROOT / "benchmarks" / "results" / args.device
     out.mkdir(parents=True, exist_ok=True)
@@ -95,14 +93,8 @@ def main() -> None:
             hcfg = hypotheses.HypothesisConfig(n_directions=D, n_twists=T, n_positions=P)
             key = (D, T, P)
             if key not in compiled_cache:
-                cfg = StepConfig(hypotheses=hcfg)
-                t0 = time.perf_counter()
-                compiled = device_step.lower(parts, angles, obs, shape, limits, intr, cfg).compile()
-                compile_s = time.perf_counter() - t0
-                mem = compiled.memory_analysis()
-                temp = getattr(mem, "temp_size_in_bytes", float("nan")) / 2**20 if mem else np.nan
-                _, wall, cpu = timed(lambda c=compiled: c(parts, angles, obs, shape, limits),
-                                     args.repeats)  # fmt: skip
+                inputs = (intr, shape, parts, angles, obs)
+                compile_s, wall, cpu, temp = measure_step(hcfg, inputs, limits, args.repeats)
                 np_s = np.nan
                 if not args.no_numpy and hcfg.n <= NUMPY_MAX_N:
                     te, tm, _, _ = numpy_step(intr, shape, parts, angles, obs, hcfg,

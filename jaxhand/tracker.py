@@ -24,7 +24,7 @@ import numpy as np
 
 from jaxhand import evaluate, fit
 from jaxhand import hand as H
-from jaxhand.camera import Intrinsics, depth_to_points
+from jaxhand.camera import Intrinsics, backproject
 from jaxhand.hypotheses import HypothesisConfig
 from jaxhand.segment import SegmentConfig, Segmenter
 from jaxhand.step import StepConfig, device_step
@@ -228,8 +228,8 @@ class Tracker:
         out = jax.device_get(dev)
         t2 = time.perf_counter()
         centre, rotation = np.asarray(out.parts.centre), np.asarray(out.parts.rotation)
-        points = depth_to_points(np.where(seg.hand_mask, frame.depth_mm, 0), self.intrinsics)
-        points = points[seg.hand_mask & (frame.depth_mm > 0)]
+        rows, cols = np.nonzero(seg.hand_mask & (frame.depth_mm > 0))  # hand pixels only
+        points = backproject(cols, rows, frame.depth_mm[rows, cols], self.intrinsics)
         parts = H.PartPoses(centre, rotation)
         if len(points):
             dist = np.abs(evaluate.model_distance(points, parts, self.shape))
