@@ -70,6 +70,8 @@ def _tracker_config(args: argparse.Namespace):
         config = dataclasses.replace(
             config, step=dataclasses.replace(config.step, collision_correction=False)
         )
+    if args.refine:
+        config = dataclasses.replace(config, step=dataclasses.replace(config.step, refinement=True))
     return config
 
 
@@ -136,6 +138,11 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
         help="directions, twists, positions per part (default: the thesis's 20,5,81 = 8100)",
     )
     p.add_argument("--no-collision", action="store_true", help="skip the collision correction")
+    p.add_argument(
+        "--refine",
+        action="store_true",
+        help="refine each frame's max-sum result continuously (optimistix LM, jaxhand.refine)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -2,7 +2,8 @@
 
     previous part poses ─► hypotheses (§2.6.1) ─► evidence log Φ (§2.6.2–2.6.4)
         ─► compatibility tables log ψ (§2.6.5–2.6.7) ─► max-sum (eq. 2.10, §2.6.9)
-        ─► collision correction (§2.7) ─► new part poses, kinematic angles, quality
+        ─► collision correction (§2.7) ─► [continuous refinement, ``refine``, optional]
+        ─► new part poses, kinematic angles, quality
 
 Shapes are fixed by the configuration (hypothesis counts, crop and patch sizes), never by the
 data, so the step compiles once per configuration and intrinsics (both static). A frame whose
@@ -19,7 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from jaxhand import belief, collision, compat, evidence, hypotheses
+from jaxhand import belief, collision, compat, evidence, hypotheses, refine
 from jaxhand import hand as H
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
@@ -37,6 +38,8 @@ class StepConfig:
     compat: compat.CompatConfig = compat.CompatConfig()
     collision: collision.CollisionConfig = collision.CollisionConfig()
     collision_correction: bool = True
+    refinement: bool = False
+    refine: refine.RefineConfig = refine.RefineConfig()
 
 
 class StepOutput(eqx.Module):
@@ -47,7 +50,9 @@ class StepOutput(eqx.Module):
     ``log_joint`` Σ log Φ + Σ log ψ of the chosen configuration (the belief of the best
     configuration, eq. 2.7 in the log domain); ``log_evidence`` (16,) log Φ of each chosen part;
     ``collision_ran`` whether the correction pass ran; ``crossing_after`` (5,) crossings left;
-    ``no_data`` the observation had no usable data (the pose was kept).
+    ``no_data`` the observation had no usable data (the pose was kept); ``refined`` whether the
+    continuous refinement ran, ``refine_cost_before`` / ``refine_cost`` its objective at the
+    max-sum configuration and after (NaN when it did not run).
     """
 
     parts: H.PartPoses
@@ -60,6 +65,9 @@ class StepOutput(eqx.Module):
     collision_ran: jax.Array
     crossing_after: jax.Array
     no_data: jax.Array
+    refined: jax.Array
+    refine_cost_before: jax.Array
+    refine_cost: jax.Array
 
 
 def _compiler_options():
@@ -95,6 +103,13 @@ def device_step(
         crossing_after = collision.crossings(hyp.part_poses(best), shape, config.collision)
     no_data = ~obs.ok
     chosen = hyp.part_poses(best)
+    nan = jnp.asarray(jnp.nan, jnp.float32)
+    refined, cost_before, cost = jnp.asarray(False), nan, nan
+    if config.refinement:
+        ref = refine.refine(chosen, prev, obs, shape, limits, intrinsics, config.refine)
+        chosen, refined = ref.parts, ref.ran
+        cost_before = jnp.where(ref.ran, ref.cost_before, nan)
+        cost = jnp.where(ref.ran, ref.cost, nan)
     parts = jax.tree.map(lambda new, old: jnp.where(no_data, old, new), chosen, prev)
     best = jnp.where(no_data, config.hypotheses.previous_index, best)
     angles, valid = H.joint_angles(parts, shape)
@@ -110,4 +125,7 @@ def device_step(
         collision_ran=ran & ~no_data,
         crossing_after=crossing_after,
         no_data=no_data,
+        refined=refined & ~no_data,
+        refine_cost_before=cost_before,
+        refine_cost=cost,
     )

@@ -38,6 +38,9 @@ QUALITY_COLUMNS = (
     "log_joint",
     "no_data",
     "collision_ran",
+    "refined",
+    "refine_cost_before",
+    "refine_cost",
     "low_quality",
     "host_ms",
     "device_ms",
@@ -50,7 +53,8 @@ class TrackerConfig:
     """Everything that configures a run (frozen, hashable; recorded in ``run.json``).
 
     ``step``: hypotheses (counts and ranges), evidence σs and patches, compatibility σs and
-    windows, collision correction — the device step's static configuration (``StepConfig``);
+    windows, collision correction, and the optional continuous refinement (``refinement``,
+    ``refine``: ``jaxhand.refine``) — the device step's static configuration (``StepConfig``);
     ``segment``: the host segmentation's parameters; ``fit_shape``: calibrate the hand's
     proportions from the initial keypoints; ``skin_training_frames``: frames used to train the
     skin model before tracking (§2.8); ``low_quality_outlier_share``: frames whose outlier share
@@ -247,6 +251,9 @@ class Tracker:
             "log_joint": float(out.log_joint),
             "no_data": int(no_data),
             "collision_ran": int(bool(out.collision_ran)),
+            "refined": int(bool(out.refined)),
+            "refine_cost_before": float(out.refine_cost_before),
+            "refine_cost": float(out.refine_cost),
             "low_quality": int(low),
             "host_ms": 1e3 * ((t1 - t0) + (t3 - t2)),
             "device_ms": 1e3 * (t2 - t1),
@@ -254,7 +261,8 @@ class Tracker:
         }
         flags = tuple(
             name for name, on in (("no_data", no_data), ("collision_corrected",
-                                  bool(out.collision_ran)), ("low_quality", low)) if on
+                                  bool(out.collision_ran)), ("refined", bool(out.refined)),
+                                  ("low_quality", low)) if on
         )  # fmt: skip
         arm = np.asarray(seg.observation.arm, float)
         result = FrameResult(

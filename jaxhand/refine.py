@@ -1,0 +1,379 @@
+"""Continuous refinement of the max-sum result with optimistix (past the hypothesis grid, §4).
+
+The thesis found its poses right but the fit "often slightly off": the hypotheses are a grid
+around the previous frame, and a finer grid costs N². After max-sum (and collision correction)
+we therefore refine the chosen configuration continuously:
+
+    chosen part poses ─► inverse kinematics (hand.inverse) ─► kinematic pose
+        ─► Levenberg–Marquardt (optimistix, a fixed number of steps) on the objective below
+        ─► forward kinematics ─► refined part poses (the next frame's previous pose)
+
+Parameters: the wrist position, a rotation vector ω of the palm about its max-sum orientation
+(R = R₀·exp(ω)), and the 21 free joint angles of ``hand.FREE_DOF`` (27 DoF; the other angles
+are the anatomical model's zeros). The hand's shape is the tracker's (calibrated from
+``init.json``) and is not refined.
+
+Objective, a robust sum of squares (every residual r enters as ρ(r) = r / √(1 + (r/c)²), whose
+square r²/(1 + r²/c²) is the Geman–McClure loss: quadratic near 0, bounded beyond c, so that a
+mis-segmented pixel cannot drag the hand):
+
+* **points** — hand points (a fixed-size random subset of the crop's hand pixels, back-projected)
+  to the model's analytic surfaces: the signed distance to the nearest of the 16 parts
+  (cylinders, capped fingertips, the truncated palm ellipsoid), scale ``point_sigma_mm``;
+* **depth** — at the same pixels, the depth the model renders (ray–quadric, ``render``; the
+  nearest of the 16 parts) against the observed depth, where the model is hit;
+* **silhouette** — points along every part's axis, projected into the image, must lie on the
+  hand's silhouette: their distance (px, converted to mm at their depth) to the nearest hand
+  pixel, from ``HandObservation.nearest``, bilinearly interpolated so that it has a gradient;
+  hidden parts still project onto the hand, so this term holds occluded fingers without pulling
+  them onto visible pixels (outside the observation's crop nothing is known and the term is 0);
+* **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
+* **temporal** — wrist position, palm rotation and free angles against the previous frame's.
+
+Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
+misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
+distances use smoothed norms). The solver runs ``steps`` iterations (``throw=False``: the budget
+is fixed, so the step stays one jitted function) from the better (lower objective) of two
+starts — the max-sum result and the previous frame's refined pose — so that a max-sum choice
+that jumped to a wrong configuration does not survive when the smooth continuation explains the
+data better. (Solving from both, vmapped, and keeping the better solution doubles the time and
+compiles in 38 s instead of 16 s on our 2-core machine.)
+
+A frame without usable data (``obs.ok`` False) is not refined.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from jaxhand import hand as H
+from jaxhand import render as R
+from jaxhand.camera import Intrinsics
+from jaxhand.observation import HandObservation
+
+__all__ = ["RefineConfig", "RefineOutput", "objective", "refine", "residuals"]
+
+_FREE_IDX = np.flatnonzero(H.FREE_DOF.ravel())
+_AXIS_SAMPLES = (-0.35, 0.0, 0.35)  # along each finger part's axis, fractions of its length
+_PALM_SAMPLES = np.array(
+    [[x, y, 0.0] for x in (-0.35, 0.0, 0.35) for y in (-0.6, 0.0, 0.6)]
+)  # in the palm frame, fractions of (length, breadth/2, -)
+_TINY = 1e-6
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineConfig:
+    """Parameters of the refinement (hashable, static for ``jit``). Lengths in mm, angles rad.
+
+    ``steps`` LM iterations (fixed budget); ``n_points`` hand pixels sampled per frame;
+    ``*_sigma*`` the scale of each residual (its weight is 1/σ²); ``*_robust*`` the Geman–McClure
+    scale c of a term, in units of its σ; ``from_previous`` start from the previous
+    frame's refined pose when its objective is lower than the max-sum result's.
+    """
+
+    steps: int = 8
+    n_points: int = 384
+    point_sigma_mm: float = 4.0
+    depth_sigma_mm: float = 6.0
+    silhouette_sigma_mm: float = 4.0
+    robust: float = 3.0
+    limit_sigma: float = float(np.deg2rad(2.0))
+    temporal_wrist_sigma_mm: float = 30.0
+    temporal_rotation_sigma: float = float(np.deg2rad(20.0))
+    temporal_angle_sigma: float = float(np.deg2rad(25.0))
+    from_previous: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.steps < 1 or self.n_points < 1:
+            raise ValueError("steps and n_points must be positive")
+        sig = (self.point_sigma_mm, self.depth_sigma_mm, self.silhouette_sigma_mm, self.robust,
+               self.limit_sigma, self.temporal_wrist_sigma_mm, self.temporal_rotation_sigma,
+               self.temporal_angle_sigma)  # fmt: skip
+        if not all(s > 0 for s in sig):
+            raise ValueError("every sigma and the robust scale must be positive")
+
+
+class RefineOutput(eqx.Module):
+    """``pose`` the refined kinematic pose; ``parts`` its 16 part poses; ``cost_before`` /
+    ``cost`` the objective at the max-sum start and at the solution; ``from_previous`` whether
+    the previous-frame start won; ``ran`` whether the refinement ran (data was usable)."""
+
+    pose: H.KinematicPose
+    parts: H.PartPoses
+    cost_before: jax.Array
+    cost: jax.Array
+    from_previous: jax.Array
+    ran: jax.Array
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def _exp_so3(w):
+    """Rotation matrix of the rotation vector w (3,), smooth at 0."""
+    th2 = jnp.dot(w, w)
+    th = jnp.sqrt(th2 + 1e-12)
+    small = th2 < 1e-8
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / (th2 + 1e-12))
+    K = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    return jnp.eye(3) + a * K + b * (K @ K)
+
+
+def _norm(*xs):
+    """Smoothed Euclidean norm of components (finite gradient at 0)."""
+    return jnp.sqrt(sum(x * x for x in xs) + _TINY)
+
+
+def _cylinder_sdf(q, half, rho):
+    dx = jnp.abs(q[..., 0]) - half
+    dr = _norm(q[..., 1], q[..., 2]) - rho
+    return jnp.minimum(jnp.maximum(dx, dr), 0.0) + _norm(jnp.maximum(dx, 0.0), jnp.maximum(dr, 0.0))
+
+
+def _tip_sdf(q, half, rho):
+    s1 = jnp.maximum(half - rho, -half)
+    r = _norm(q[..., 1], q[..., 2])
+    cap = _norm(q[..., 0] - s1, r) - rho
+    dx = -half - q[..., 0]
+    dr = r - rho
+    cyl = jnp.minimum(jnp.maximum(dx, dr), 0.0) + _norm(jnp.maximum(dx, 0.0), jnp.maximum(dr, 0.0))
+    return jnp.where(q[..., 0] > s1, cap, cyl)
+
+
+def _palm_sdf(q, axes, half):
+    """Truncated ellipsoid: the first-order ellipsoid distance k₀(k₀ − 1)/k₁ (k₀ = |q/a|,
+    k₁ = |q/a²|; exact on the surface, a close bound near it) intersected with the slab."""
+    k0 = _norm(*(q[..., i] / axes[i] for i in range(3)))
+    k1 = _norm(*(q[..., i] / (axes[i] * axes[i]) for i in range(3)))
+    ell = k0 * (k0 - 1.0) / k1
+    return jnp.maximum(ell, jnp.abs(q[..., 0]) - half)
+
+
+def part_distance(points, parts: H.PartPoses, shape: H.HandShape):
+    """(P, 16) signed distance (mm) of points (P, 3) to each part's surface (negative inside).
+    Fingers exact; the palm a first-order ellipsoid distance (exact on its surface)."""
+    q = jnp.einsum("kji,pkj->pki", parts.rotation, points[:, None, :] - parts.centre[None])
+    L, rho = shape.lengths[1:].reshape(5, 3), shape.radii[1:].reshape(5, 3)
+    qf = q[:, 1:].reshape(-1, 5, 3, 3)  # (P, finger, level, xyz)
+    d_palm = _palm_sdf(q[:, 0], shape.palm_axes, shape.lengths[0] / 2)
+    d_cyl = _cylinder_sdf(qf[:, :, :2], L[:, :2] / 2, rho[:, :2])
+    d_tip = _tip_sdf(qf[:, :, 2], L[:, 2] / 2, rho[:, 2])
+    fingers = jnp.concatenate([d_cyl, d_tip[:, :, None]], axis=2).reshape(-1, 15)
+    return jnp.concatenate([d_palm[:, None], fingers], axis=1)
+
+
+def model_depth(x, y, parts: H.PartPoses, shape: H.HandShape):
+    """(P,) depth (mm) of the whole model along rays (x, y, 1) (P,), inf where it is missed."""
+    vv = x * x + y * y + 1.0
+    c = parts.centre[1:].reshape(5, 3, 3)
+    a = parts.axis[1:].reshape(5, 3, 3)
+    L, rho = shape.lengths[1:].reshape(5, 3), shape.radii[1:].reshape(5, 3)
+
+    def cyl(ci, ai, ri, li):
+        return R._cylinder(x, y, vv, ci, ai, ri, -0.5 * li, 0.5 * li)
+
+    def tip(ci, ai, ri, li):
+        return R._fingertip(x, y, vv, ci, ai, ri, li)
+
+    flat = lambda t: t.reshape(-1, *t.shape[2:])  # noqa: E731
+    d_cyl = jax.vmap(cyl)(flat(c[:, :2]), flat(a[:, :2]), flat(rho[:, :2]), flat(L[:, :2]))
+    d_tip = jax.vmap(tip)(c[:, 2], a[:, 2], rho[:, 2], L[:, 2])
+    L0 = shape.lengths[0]
+    d_palm = R._palm(x, y, vv, parts.centre[0], parts.rotation[0], shape.palm_axes, L0 / 2)
+    return jnp.minimum(jnp.minimum(jnp.min(d_cyl, 0), jnp.min(d_tip, 0)), d_palm)
+
+
+def axis_samples(parts: H.PartPoses, shape: H.HandShape):
+    """(15·3 + 9, 3) points inside the model: three along each finger part's axis and a 3 × 3
+    grid over the palm's mid-plane."""
+    s = jnp.asarray(_AXIS_SAMPLES)
+    fingers = parts.centre[1:, None] + parts.axis[1:, None] * (s[None, :, None] *
+                                                               shape.lengths[1:, None, None])  # fmt: skip
+    scale = jnp.array([shape.lengths[0], shape.palm_axes[1], 0.0])
+    palm = H.palm_point((parts.centre[0], parts.rotation[0]), jnp.asarray(_PALM_SAMPLES) * scale)
+    return jnp.concatenate([fingers.reshape(-1, 3), palm])
+
+
+# ----------------------------------------------------------------------------- data
+
+
+class _Data(eqx.Module):
+    """What the objective reads from the observation (fixed shapes)."""
+
+    points: jax.Array  # (P, 3) mm
+    x: jax.Array  # (P,) image-plane ray of each point
+    y: jax.Array
+    depth: jax.Array  # (P,) observed depth
+    weight: jax.Array  # (P,) 1 for a sampled hand pixel, 0 for padding
+    silhouette: jax.Array  # (S, S) distance (px) of each crop pixel to the nearest hand pixel
+    origin: jax.Array  # (2,) crop origin (u0, v0)
+    any: jax.Array  # () the crop has hand pixels
+
+
+def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int = 0) -> _Data:
+    """A fixed-size uniform random subset of the crop's hand pixels (padding has weight 0; the
+    draw is the same every frame, so equal data give equal results) and the silhouette's
+    distance map."""
+    S = obs.depth.shape[0]
+    valid = obs.depth.reshape(-1) > 0
+    key = jax.random.PRNGKey(seed)
+    score = jnp.where(valid, jax.random.uniform(key, (S * S,)) + 1.0, 0.0)
+    k = min(n_points, S * S)
+    top, idx = jax.lax.top_k(score, k)
+    rows, cols = idx // S, idx % S
+    z = obs.depth.reshape(-1)[idx]
+    u = (cols + obs.origin[0]).astype(jnp.float32)
+    v = (rows + obs.origin[1]).astype(jnp.float32)
+    x, y = (u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy
+    points = jnp.stack([x * z, y * z, z], axis=-1)
+    grid = jnp.stack(jnp.meshgrid(jnp.arange(S), jnp.arange(S), indexing="ij"), -1)
+    sil = jnp.linalg.norm((grid - obs.nearest).astype(jnp.float32), axis=-1)
+    weight = (top > 0).astype(jnp.float32)
+    return _Data(points, x, y, jnp.where(weight > 0, z, 1.0), weight, sil, obs.origin,
+                 jnp.any(valid))  # fmt: skip
+
+
+def _bilinear(img, r, c):
+    """Bilinear lookup of img (S, S) at continuous (row, col) and whether (row, col) lies in
+    the crop (outside it the hand's pixels are unknown)."""
+    S = img.shape[0]
+    inside = (r >= 0) & (r <= S - 1) & (c >= 0) & (c <= S - 1)
+    rc, cc = jnp.clip(r, 0.0, S - 1.0), jnp.clip(c, 0.0, S - 1.0)
+    r0 = jnp.clip(jnp.floor(rc), 0, S - 2).astype(jnp.int32)
+    c0 = jnp.clip(jnp.floor(cc), 0, S - 2).astype(jnp.int32)
+    fr, fc = rc - r0, cc - c0
+    v = (img[r0, c0] * (1 - fr) * (1 - fc) + img[r0 + 1, c0] * fr * (1 - fc)
+         + img[r0, c0 + 1] * (1 - fr) * fc + img[r0 + 1, c0 + 1] * fr * fc)  # fmt: skip
+    return v, inside
+
+
+# ----------------------------------------------------------------------------- objective
+
+
+class _Prior(eqx.Module):
+    wrist: jax.Array
+    rotation: jax.Array
+    angles: jax.Array  # (21,) free angles
+
+
+def _pose(params, base_rotation):
+    angles = jnp.zeros(H.N_JOINTS * 3).at[_FREE_IDX].set(params["angles"]).reshape(H.N_JOINTS, 3)
+    return H.KinematicPose(params["wrist"], base_rotation @ _exp_so3(params["w"]), angles)
+
+
+def _rho(r, c):
+    return r / jnp.sqrt(1.0 + (r / c) ** 2)
+
+
+def _rotation_log(Rm):
+    """Rotation vector of a rotation matrix (smooth away from π)."""
+    w = jnp.array([Rm[2, 1] - Rm[1, 2], Rm[0, 2] - Rm[2, 0], Rm[1, 0] - Rm[0, 1]]) / 2
+    s = _norm(*w)
+    cth = jnp.clip((jnp.trace(Rm) - 1.0) / 2, -1.0, 1.0)
+    th = jnp.arctan2(s, cth)
+    return w * (th / s)
+
+
+def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, intr, cfg):
+    """The objective's residual vector (module doc) at ``params`` (wrist, w, free angles)."""
+    pose = _pose(params, base_rotation)
+    parts = H.forward(pose, shape)
+    c = cfg.robust
+    wt = data.weight
+    d_pts = jnp.min(part_distance(data.points, parts, shape), axis=1)
+    r_pts = wt * _rho(d_pts / cfg.point_sigma_mm, c)
+    m = model_depth(data.x, data.y, parts, shape)
+    hit = jnp.isfinite(m) & (wt > 0)
+    r_depth = jnp.where(hit, _rho((jnp.where(hit, m, data.depth) - data.depth)
+                                  / cfg.depth_sigma_mm, c), 0.0)  # fmt: skip
+    s = axis_samples(parts, shape)
+    z = jnp.maximum(s[:, 2], 100.0)
+    u = intr.fx * s[:, 0] / z + intr.cx
+    v = intr.fy * s[:, 1] / z + intr.cy
+    px, in_crop = _bilinear(data.silhouette, v - data.origin[1], u - data.origin[0])
+    r_sil = jnp.where(in_crop & data.any, _rho(px * z / intr.fx / cfg.silhouette_sigma_mm, c), 0.0)
+    r_lim = limits.distance(pose.angles).ravel() / cfg.limit_sigma
+    r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
+    r_rot = _rotation_log(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
+    r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
+    return jnp.concatenate([r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang])
+
+
+def _params_from(pose: H.KinematicPose, base_rotation):
+    w = _rotation_log(base_rotation.T @ pose.palm_rotation)
+    return {"wrist": pose.wrist, "w": w, "angles": pose.angles.ravel()[_FREE_IDX]}
+
+
+def objective(pose: H.KinematicPose, prior_pose: H.KinematicPose, obs: HandObservation,
+              shape: H.HandShape, limits: H.JointLimits, intr: Intrinsics,
+              cfg: RefineConfig = RefineConfig()):  # fmt: skip
+    """Scalar objective Σ r² of ``pose`` (its free angles; the others are read as zero) given
+    the previous frame's ``prior_pose``: for tests and diagnostics."""
+    data = sample_data(obs, intr, cfg.n_points, cfg.seed)
+    prior = _Prior(prior_pose.wrist, prior_pose.palm_rotation,
+                   prior_pose.angles.ravel()[_FREE_IDX])  # fmt: skip
+    params = _params_from(pose, pose.palm_rotation)
+    r = residuals(params, pose.palm_rotation, data, prior, shape, limits, intr, cfg)
+    return jnp.sum(r * r)
+
+
+def refine(
+    parts: H.PartPoses,
+    previous: H.PartPoses,
+    obs: HandObservation,
+    shape: H.HandShape,
+    limits: H.JointLimits,
+    intr: Intrinsics,
+    cfg: RefineConfig = RefineConfig(),
+) -> RefineOutput:
+    """Refine the chosen part poses ``parts`` against ``obs`` (module doc); ``previous`` is the
+    previous frame's (refined) part poses, the temporal term's centre and the second start.
+    Traceable: call it inside ``jit`` (the tracker's device step does)."""
+    data = sample_data(obs, intr, cfg.n_points, cfg.seed)
+    pose0, _ = H.inverse(parts, shape)
+    prev_pose, _ = H.inverse(previous, shape)
+    prior = _Prior(prev_pose.wrist, prev_pose.palm_rotation,
+                   prev_pose.angles.ravel()[_FREE_IDX])  # fmt: skip
+    base = pose0.palm_rotation
+    args = (data, prior)
+
+    def fn(p, a):
+        return residuals(p, base, a[0], a[1], shape, limits, intr, cfg)
+
+    def cost(p):
+        r = fn(p, args)
+        return jnp.sum(r * r)
+
+    solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
+    start = _params_from(pose0, base)
+    c0 = cost(start)
+    if cfg.from_previous:
+        other = _params_from(prev_pose, base)
+        c1 = cost(other)
+        use_prev = c1 < c0
+        start = jax.tree.map(lambda a, b: jnp.where(use_prev, b, a), start, other)
+    else:
+        use_prev = jnp.asarray(False)
+    sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
+    c = cost(sol.value)
+    # LM accepts only decreasing steps; be explicit, and never refine without data
+    keep = (c <= c0) & obs.ok
+    value = jax.tree.map(lambda v, s: jnp.where(keep, v, s), sol.value, _params_from(pose0, base))
+    pose = _pose(value, base)
+    return RefineOutput(
+        pose=pose,
+        parts=H.forward(pose, shape),
+        cost_before=c0,
+        cost=jnp.where(keep, c, c0),
+        from_previous=keep & use_prev,
+        ran=obs.ok,
+    )
+

@@ -1,0 +1,200 @@
+"""Continuous refinement (jaxhand.refine): its distances and depths against the NumPy model
+distance of evaluate.py, its gradient against finite differences, finiteness where the data
+or the model is missing, and recovery of a perturbed pose."""
+
+import dataclasses
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxhand import evaluate
+from jaxhand import hand as H
+from jaxhand import refine as RF
+from jaxhand.camera import KINECT_V1
+from jaxhand.observation import make_observation
+
+SHAPE = H.HandShape.default()
+LIMITS = H.JointLimits.default()
+INTR = KINECT_V1
+CFG = RF.RefineConfig(steps=12, n_points=256)
+
+
+def _pose(seed=0, spread=0.25, wrist=(30.0, -20.0, 1150.0)):
+    """A random pose inside the limits: the palm facing the camera, tilted a little."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(LIMITS.lo), np.asarray(LIMITS.hi)
+    mid = np.clip(0.0, lo, hi)
+    angles = np.where(H.FREE_DOF, mid + spread * (rng.uniform(lo, hi) - mid), 0.0)
+    R0 = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    tilt = np.asarray(RF._exp_so3(jnp.asarray(rng.normal(0, 0.2, 3), jnp.float32)))
+    return H.KinematicPose(
+        jnp.asarray(wrist, jnp.float32),
+        jnp.asarray(R0 @ tilt, jnp.float32),
+        jnp.asarray(angles, jnp.float32),
+    )
+
+
+def _observe(pose, shape=SHAPE):
+    """Render the model itself into a full depth image and cut its observation."""
+    parts = H.forward(pose, shape)
+    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
+    x = jnp.asarray(((u - INTR.cx) / INTR.fx).ravel())
+    y = jnp.asarray(((v - INTR.cy) / INTR.fy).ravel())
+    d = np.asarray(jax.jit(RF.model_depth)(x, y, parts, shape)).reshape(480, 640)
+    mask = np.isfinite(d)
+    depth = np.where(mask, d, 0.0).astype(np.float32)
+    return make_observation(depth, mask, np.asarray(parts.centre[0]), INTR), parts
+
+
+_refine = jax.jit(RF.refine, static_argnames=("intr", "cfg"))
+
+
+def test_part_distance_matches_numpy_model_distance():
+    parts = H.forward(_pose(1), SHAPE)
+    rng = np.random.default_rng(0)
+    pts = np.asarray(parts.centre)[rng.integers(0, 16, 2000)] + rng.normal(0, 12, (2000, 3))
+    d = np.asarray(RF.part_distance(jnp.asarray(pts, jnp.float32), parts, SHAPE))
+    ref = evaluate.model_distance(pts, parts, SHAPE)
+    near = np.argmin(d, axis=1)
+    fingers = near > 0
+    # fingers are exact (up to float32 and the smoothed norm)
+    np.testing.assert_allclose(d.min(1)[fingers], ref[fingers], atol=0.02)
+    # the palm's first-order ellipsoid distance: same sign, close near the surface
+    palm = ~fingers
+    assert np.all(np.sign(d.min(1)[palm]) == np.sign(ref[palm]))
+    close = palm & (np.abs(ref) < 5.0)
+    np.testing.assert_allclose(d.min(1)[close], ref[close], atol=1.0)
+
+
+def test_model_depth_hits_lie_on_the_model_surface():
+    """A rendered depth back-projects to a point at distance 0 from the model (independent
+    NumPy distance), and in front of every other surface point along the ray."""
+    obs, parts = _observe(_pose(2))
+    depth = np.asarray(obs.depth)
+    rows, cols = np.nonzero(depth > 0)
+    u = cols + int(obs.origin[0])
+    v = rows + int(obs.origin[1])
+    z = depth[rows, cols].astype(float)
+    pts = np.stack([(u - INTR.cx) / INTR.fx * z, (v - INTR.cy) / INTR.fy * z, z], -1)
+    assert len(pts) > 500
+    d = evaluate.model_distance(pts, parts, SHAPE)
+    assert np.percentile(np.abs(d), 99) < 0.05 and np.abs(d).max() < 0.5
+    nearer = evaluate.model_distance(pts * (1 - 1.0 / z)[:, None], parts, SHAPE)  # 1 mm nearer
+    assert np.all(nearer > 0.0)  # outside the model: nothing of it is nearer to the camera
+
+
+def test_gradient_matches_finite_differences():
+    pose = _pose(3)
+    obs, _ = _observe(pose)
+    start = _pose(3, wrist=(36.0, -14.0, 1155.0))
+    start = dataclasses.replace(start, angles=start.angles + 0.1 * H.FREE_DOF)
+    with jax.enable_x64(True):
+        cast = lambda t: jax.tree.map(  # noqa: E731
+            lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a,
+            t,
+        )
+        data = cast(RF.sample_data(obs, INTR, CFG.n_points))
+        prior = cast(RF._Prior(pose.wrist, pose.palm_rotation, pose.angles.ravel()[RF._FREE_IDX]))
+        base = jnp.asarray(start.palm_rotation, jnp.float64)
+        params = cast(RF._params_from(start, start.palm_rotation))
+        shape, limits = cast(SHAPE), cast(LIMITS)
+
+        @jax.jit
+        def f(p):
+            r = RF.residuals(p, base, data, prior, shape, limits, INTR, CFG)
+            return jnp.sum(r * r)
+
+        g = jax.jit(jax.grad(f))(params)
+        flat_g, unravel = jax.flatten_util.ravel_pytree(g)
+        flat_p, _ = jax.flatten_util.ravel_pytree(params)
+        assert np.all(np.isfinite(np.asarray(flat_g)))
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            v = rng.normal(size=flat_p.shape)
+            v /= np.linalg.norm(v)
+            h = 1e-5
+            fd = (f(unravel(flat_p + h * v)) - f(unravel(flat_p - h * v))) / (2 * h)
+            np.testing.assert_allclose(float(flat_g @ v), float(fd), rtol=1e-4, atol=1e-3)
+
+
+def test_gradient_finite_without_data_and_far_from_it():
+    pose = _pose(4)
+    obs, _ = _observe(pose)
+    empty = make_observation(np.zeros((480, 640), np.float32), np.zeros((480, 640), bool),
+                             np.asarray(pose.wrist), INTR)  # fmt: skip
+    far = dataclasses.replace(pose, wrist=pose.wrist + jnp.array([400.0, 0.0, 0.0]))
+    grazing = _pose(4)
+    grazing = dataclasses.replace(  # palm edge-on to the camera
+        grazing, palm_rotation=jnp.asarray(np.eye(3)[:, [1, 2, 0]] * [1, 1, 1], jnp.float32)
+    )
+    prior = RF._Prior(pose.wrist, pose.palm_rotation, pose.angles.ravel()[RF._FREE_IDX])
+
+    @jax.jit
+    def value_and_grad(params, base, data):
+        def f(q):
+            r = RF.residuals(q, base, data, prior, SHAPE, LIMITS, INTR, CFG)
+            return jnp.sum(r * r)
+
+        return jax.value_and_grad(f)(params)
+
+    for o in (obs, empty):
+        data = RF.sample_data(o, INTR, CFG.n_points)
+        for p in (pose, far, grazing):
+            val, g = value_and_grad(RF._params_from(p, p.palm_rotation), p.palm_rotation, data)
+            assert np.isfinite(float(val))
+            assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g))
+
+
+def test_refinement_recovers_a_perturbed_pose():
+    """Perturb the wrist by 5 mm, the palm by ~3.5° and every free angle by ~4.5° (σ): the
+    median keypoint error over six random poses falls by more than 4× (a few starts fall
+    into a neighbouring minimum, e.g. a finger flexed the other way behind the palm)."""
+    before, after = [], []
+    for seed in range(10, 16):
+        truth = _pose(seed)
+        obs, parts_true = _observe(truth)
+        rng = np.random.default_rng(seed)
+        start = H.KinematicPose(
+            truth.wrist + jnp.asarray(rng.normal(0, 5, 3), jnp.float32),
+            truth.palm_rotation @ RF._exp_so3(jnp.asarray(rng.normal(0, 0.06, 3), jnp.float32)),
+            truth.angles + jnp.asarray(rng.normal(0, 0.08, (15, 3)) * H.FREE_DOF, jnp.float32),
+        )
+        parts0 = H.forward(start, SHAPE)
+        kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+        out = _refine(parts0, parts0, obs, SHAPE, LIMITS, INTR, CFG)  # both starts the same
+        assert bool(out.ran) and float(out.cost) < float(out.cost_before)
+        kp0, kp1 = (np.asarray(H.keypoints(p, SHAPE)) for p in (parts0, out.parts))
+        before.append(np.linalg.norm(kp0 - kp_true, axis=-1).mean())
+        after.append(np.linalg.norm(kp1 - kp_true, axis=-1).mean())
+    assert np.median(before) > 8.0
+    assert np.median(after) < 0.25 * np.median(before), (before, after)
+
+
+def test_previous_start_wins_when_max_sum_jumped():
+    truth = _pose(7)
+    obs, parts_true = _observe(truth)
+    wrong = dataclasses.replace(truth, wrist=truth.wrist + jnp.array([0.0, 60.0, 0.0]))
+    out = _refine(H.forward(wrong, SHAPE), parts_true, obs, SHAPE, LIMITS, INTR, CFG)
+    assert bool(out.from_previous)
+    kp = np.asarray(H.keypoints(out.parts, SHAPE))
+    assert np.linalg.norm(kp - np.asarray(H.keypoints(parts_true, SHAPE)), axis=-1).mean() < 2.0
+
+
+def test_no_data_is_not_refined():
+    pose = _pose(8)
+    empty = make_observation(np.zeros((480, 640), np.float32), np.zeros((480, 640), bool),
+                             np.asarray(pose.wrist), INTR)  # fmt: skip
+    parts = H.forward(pose, SHAPE)
+    out = _refine(parts, parts, empty, SHAPE, LIMITS, INTR, CFG)
+    assert not bool(out.ran)
+    np.testing.assert_allclose(np.asarray(out.parts.centre), np.asarray(parts.centre), atol=1e-3)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError):
+        RF.RefineConfig(steps=0)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(point_sigma_mm=0.0)
