@@ -52,17 +52,6 @@ class KeypointFit(eqx.Module):
     steps: jax.Array
 
 
-def _exp_so3(w):
-    """Rodrigues' formula, safe at w = 0 (first-order series there)."""
-    th2 = jnp.sum(w * w)
-    small = th2 < 1e-12
-    th = jnp.sqrt(jnp.where(small, 1.0, th2))
-    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
-    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / jnp.where(small, 1.0, th2))
-    W = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    return jnp.eye(3) + a * W + b * (W @ W)
-
-
 def initial_pose(kp, shape: H.HandShape, thumb_normal=None) -> H.KinematicPose:
     """Closed-form starting pose from keypoints (21, 3): the palm frame from wrist and MCP row,
     each part's axis along its bone with the parent's flexion axis carried over (twist 0), angles
@@ -113,7 +102,7 @@ class _Config:
 
 
 def _unpack(params, base_pose: H.KinematicPose, base_shape: H.HandShape, fit_shape: bool):
-    R = base_pose.palm_rotation @ _exp_so3(params["w"])
+    R = base_pose.palm_rotation @ rot.exp_so3(params["w"])
     angles = jnp.zeros(H.N_JOINTS * 3).at[_FREE_IDX].set(params["angles"]).reshape(H.N_JOINTS, 3)
     pose = H.KinematicPose(params["wrist"], R, angles)
     if not fit_shape:

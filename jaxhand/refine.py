@@ -54,6 +54,7 @@ import optimistix as optx
 
 from jaxhand import hand as H
 from jaxhand import render as R
+from jaxhand import rotations as rot
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
 
@@ -114,17 +115,6 @@ class RefineOutput(eqx.Module):
 
 
 # ----------------------------------------------------------------------------- geometry
-
-
-def _exp_so3(w):
-    """Rotation matrix of the rotation vector w (3,), smooth at 0."""
-    th2 = jnp.dot(w, w)
-    th = jnp.sqrt(th2 + 1e-12)
-    small = th2 < 1e-8
-    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
-    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / (th2 + 1e-12))
-    K = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    return jnp.eye(3) + a * K + b * (K @ K)
 
 
 def _norm(*xs):
@@ -195,8 +185,8 @@ def axis_samples(parts: H.PartPoses, shape: H.HandShape):
     """(15·3 + 9, 3) points inside the model: three along each finger part's axis and a 3 × 3
     grid over the palm's mid-plane."""
     s = jnp.asarray(_AXIS_SAMPLES)
-    fingers = parts.centre[1:, None] + parts.axis[1:, None] * (s[None, :, None] *
-                                                               shape.lengths[1:, None, None])  # fmt: skip
+    offsets = s[None, :, None] * shape.lengths[1:, None, None]
+    fingers = parts.centre[1:, None] + parts.axis[1:, None] * offsets
     scale = jnp.array([shape.lengths[0], shape.palm_axes[1], 0.0])
     palm = H.palm_point((parts.centre[0], parts.rotation[0]), jnp.asarray(_PALM_SAMPLES) * scale)
     return jnp.concatenate([fingers.reshape(-1, 3), palm])
@@ -266,20 +256,11 @@ class _Prior(eqx.Module):
 
 def _pose(params, base_rotation):
     angles = jnp.zeros(H.N_JOINTS * 3).at[_FREE_IDX].set(params["angles"]).reshape(H.N_JOINTS, 3)
-    return H.KinematicPose(params["wrist"], base_rotation @ _exp_so3(params["w"]), angles)
+    return H.KinematicPose(params["wrist"], base_rotation @ rot.exp_so3(params["w"]), angles)
 
 
 def _rho(r, c):
     return r / jnp.sqrt(1.0 + (r / c) ** 2)
-
-
-def _rotation_log(Rm):
-    """Rotation vector of a rotation matrix (smooth away from π)."""
-    w = jnp.array([Rm[2, 1] - Rm[1, 2], Rm[0, 2] - Rm[2, 0], Rm[1, 0] - Rm[0, 1]]) / 2
-    s = _norm(*w)
-    cth = jnp.clip((jnp.trace(Rm) - 1.0) / 2, -1.0, 1.0)
-    th = jnp.arctan2(s, cth)
-    return w * (th / s)
 
 
 def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, intr, cfg):
@@ -302,13 +283,13 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_sil = jnp.where(in_crop & data.any, _rho(px * z / intr.fx / cfg.silhouette_sigma_mm, c), 0.0)
     r_lim = limits.distance(pose.angles).ravel() / cfg.limit_sigma
     r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
-    r_rot = _rotation_log(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
+    r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
     r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
     return jnp.concatenate([r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang])
 
 
 def _params_from(pose: H.KinematicPose, base_rotation):
-    w = _rotation_log(base_rotation.T @ pose.palm_rotation)
+    w = rot.log_so3(base_rotation.T @ pose.palm_rotation)
     return {"wrist": pose.wrist, "w": w, "angles": pose.angles.ravel()[_FREE_IDX]}
 
 
@@ -376,4 +357,3 @@ def refine(
         from_previous=keep & use_prev,
         ran=obs.ok,
     )
-

@@ -143,3 +143,23 @@ def is_rotation(R, atol: float = 1e-5) -> jnp.ndarray:
     eye = jnp.eye(3, dtype=R.dtype)
     ortho = jnp.all(jnp.abs(jnp.swapaxes(R, -1, -2) @ R - eye) < atol, axis=(-1, -2))
     return ortho & (jnp.abs(jnp.linalg.det(R) - 1) < atol)
+
+
+def exp_so3(w) -> jnp.ndarray:
+    """Rotation matrix of the rotation vector w (3,) (Rodrigues), safe at w = 0 (series)."""
+    th2 = jnp.sum(w * w)
+    small = th2 < 1e-12
+    th = jnp.sqrt(jnp.where(small, 1.0, th2))
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / jnp.where(small, 1.0, th2))
+    W = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    return jnp.eye(3) + a * W + b * (W @ W)
+
+
+def log_so3(R) -> jnp.ndarray:
+    """Rotation vector (3,) of a rotation matrix, the inverse of :func:`exp_so3` for angles
+    below π (smooth there; finite gradient at the identity)."""
+    w = jnp.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
+    s = jnp.sqrt(jnp.sum(w * w) + 1e-12)
+    c = jnp.clip((jnp.trace(R) - 1.0) / 2, -1.0, 1.0)
+    return w * (jnp.arctan2(s, c) / s)

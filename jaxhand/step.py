@@ -52,7 +52,9 @@ class StepOutput(eqx.Module):
     ``collision_ran`` whether the correction pass ran; ``crossing_after`` (5,) crossings left;
     ``no_data`` the observation had no usable data (the pose was kept); ``refined`` whether the
     continuous refinement ran, ``refine_cost_before`` / ``refine_cost`` its objective at the
-    max-sum configuration and after (NaN when it did not run).
+    max-sum configuration and after (NaN when it did not run). With the refinement, ``parts``,
+    ``angles`` and ``keypoints`` are the refined pose's, while ``best``, ``log_joint``,
+    ``log_evidence`` and ``crossing_after`` describe the max-sum configuration it started from.
     """
 
     parts: H.PartPoses

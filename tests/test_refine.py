@@ -13,6 +13,7 @@ import pytest
 from jaxhand import evaluate
 from jaxhand import hand as H
 from jaxhand import refine as RF
+from jaxhand import rotations as rot
 from jaxhand.camera import KINECT_V1
 from jaxhand.observation import make_observation
 
@@ -29,7 +30,7 @@ def _pose(seed=0, spread=0.25, wrist=(30.0, -20.0, 1150.0)):
     mid = np.clip(0.0, lo, hi)
     angles = np.where(H.FREE_DOF, mid + spread * (rng.uniform(lo, hi) - mid), 0.0)
     R0 = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    tilt = np.asarray(RF._exp_so3(jnp.asarray(rng.normal(0, 0.2, 3), jnp.float32)))
+    tilt = np.asarray(rot.exp_so3(jnp.asarray(rng.normal(0, 0.2, 3), jnp.float32)))
     return H.KinematicPose(
         jnp.asarray(wrist, jnp.float32),
         jnp.asarray(R0 @ tilt, jnp.float32),
@@ -159,7 +160,7 @@ def test_refinement_recovers_a_perturbed_pose():
         rng = np.random.default_rng(seed)
         start = H.KinematicPose(
             truth.wrist + jnp.asarray(rng.normal(0, 5, 3), jnp.float32),
-            truth.palm_rotation @ RF._exp_so3(jnp.asarray(rng.normal(0, 0.06, 3), jnp.float32)),
+            truth.palm_rotation @ rot.exp_so3(jnp.asarray(rng.normal(0, 0.06, 3), jnp.float32)),
             truth.angles + jnp.asarray(rng.normal(0, 0.08, (15, 3)) * H.FREE_DOF, jnp.float32),
         )
         parts0 = H.forward(start, SHAPE)

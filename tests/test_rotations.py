@@ -147,3 +147,20 @@ def test_rotation_from_axis_normal():
     assert bool(rot.is_rotation(R[0]))
     np.testing.assert_allclose(np.asarray(R[0, :, 0]), np.array([1, 2, 3]) / np.sqrt(14), atol=1e-6)
     assert float(R[0, :, 2] @ jnp.array([0.0, 0.0, 1.0])) > 0
+
+
+def test_exp_log_so3_round_trip_and_rodrigues():
+    rng = np.random.default_rng(3)
+    for w in [np.zeros(3), *rng.normal(0, 1.0, (20, 3)), np.array([1e-7, 0.0, -2e-7])]:
+        w = w * min(1.0, 3.0 / max(np.linalg.norm(w), 1e-12))  # angles below π
+        R = np.asarray(rot.exp_so3(jnp.asarray(w, jnp.float32)))
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-5)
+        th = np.linalg.norm(w)
+        if th > 1e-3:  # NumPy Rodrigues, independent of the series branch
+            k = w / th
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            ref = np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+            np.testing.assert_allclose(R, ref, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(rot.log_so3(jnp.asarray(R))), w, atol=2e-4)
+    g = jax.grad(lambda v: jnp.sum(rot.log_so3(rot.exp_so3(v)) ** 2))(jnp.zeros(3))
+    assert np.all(np.isfinite(np.asarray(g)))

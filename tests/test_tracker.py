@@ -120,3 +120,21 @@ def test_recording_without_init_is_a_clear_error(tmp_path):
     write_recording(tmp_path / "r", [np.full((480, 640), 1000.0, np.float32)], KINECT_V1)
     with pytest.raises(ValueError, match="init.json"):
         Tracker(CONFIG).prepare(open_recording(tmp_path / "r"))
+
+
+REFINED = dataclasses.replace(CONFIG, step=dataclasses.replace(CONFIG.step, refinement=True))
+REFINED_ERROR_MM = 6.0  # the same sequence with the continuous refinement (jaxhand.refine)
+
+
+def test_refinement_runs_is_recorded_and_stays_within_its_stated_error(recording, tmp_path):
+    run = track_recording(recording, tmp_path / "r", config=REFINED, progress=False)
+    assert run["config"]["step"]["refinement"] is True
+    lines = (tmp_path / "r" / "quality.csv").read_text().splitlines()
+    cols = lines[0].split(",")
+    rows = [dict(zip(cols, line.split(","), strict=True)) for line in lines[1:]]
+    assert len(rows) == FRAMES and all(r["refined"] == "1" for r in rows)
+    assert all(float(r["refine_cost"]) <= float(r["refine_cost_before"]) for r in rows)
+    kp = np.load(tmp_path / "r" / "keypoints.npy")
+    gt = recording.groundtruth_keypoints()
+    err = np.linalg.norm(kp - gt[: len(kp)], axis=-1).mean(axis=-1)
+    assert err.mean() < REFINED_ERROR_MM, err
