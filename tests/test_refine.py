@@ -3,6 +3,10 @@ distance of evaluate.py, its gradient against finite differences, finiteness whe
 or the model is missing, and recovery of a perturbed pose."""
 
 import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import jax.flatten_util
@@ -87,38 +91,44 @@ def test_model_depth_hits_lie_on_the_model_surface():
     assert np.all(nearer > 0.0)  # outside the model: nothing of it is nearer to the camera
 
 
-def test_gradient_matches_finite_differences():
+def _gradient_check_x64() -> None:
+    """jax's gradient of the objective against central differences (h = 1e-5) along random
+    directions, in float64. Run in its own process with JAX_ENABLE_X64=1: switching x64 on
+    inside the test process leaks cached index constants into later jitted code (jax 0.10)."""
     pose = _pose(3)
     obs, _ = _observe(pose)
     start = _pose(3, wrist=(36.0, -14.0, 1155.0))
     start = dataclasses.replace(start, angles=start.angles + 0.1 * H.FREE_DOF)
-    with jax.enable_x64(True):
-        cast = lambda t: jax.tree.map(  # noqa: E731
-            lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a,
-            t,
-        )
-        data = cast(RF.sample_data(obs, INTR, CFG.n_points))
-        prior = cast(RF._Prior(pose.wrist, pose.palm_rotation, pose.angles.ravel()[RF._FREE_IDX]))
-        base = jnp.asarray(start.palm_rotation, jnp.float64)
-        params = cast(RF._params_from(start, start.palm_rotation))
-        shape, limits = cast(SHAPE), cast(LIMITS)
+    f64 = lambda t: jax.tree.map(  # noqa: E731
+        lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t
+    )
+    data = f64(RF.sample_data(obs, INTR, CFG.n_points))
+    prior = f64(RF._Prior(pose.wrist, pose.palm_rotation, pose.angles.ravel()[RF._FREE_IDX]))
+    base = jnp.asarray(start.palm_rotation, jnp.float64)
+    flat_p, unravel = jax.flatten_util.ravel_pytree(f64(RF._params_from(start, base)))
+    shape, limits = f64(SHAPE), f64(LIMITS)
 
-        @jax.jit
-        def f(p):
-            r = RF.residuals(p, base, data, prior, shape, limits, INTR, CFG)
-            return jnp.sum(r * r)
+    @jax.jit
+    def f(flat):
+        r = RF.residuals(unravel(flat), base, data, prior, shape, limits, INTR, CFG)
+        return jnp.sum(r * r)
 
-        g = jax.jit(jax.grad(f))(params)
-        flat_g, unravel = jax.flatten_util.ravel_pytree(g)
-        flat_p, _ = jax.flatten_util.ravel_pytree(params)
-        assert np.all(np.isfinite(np.asarray(flat_g)))
-        rng = np.random.default_rng(0)
-        for _ in range(5):
-            v = rng.normal(size=flat_p.shape)
-            v /= np.linalg.norm(v)
-            h = 1e-5
-            fd = (f(unravel(flat_p + h * v)) - f(unravel(flat_p - h * v))) / (2 * h)
-            np.testing.assert_allclose(float(flat_g @ v), float(fd), rtol=1e-4, atol=1e-3)
+    g = np.asarray(jax.jit(jax.grad(f))(flat_p))
+    assert g.dtype == np.float64 and np.all(np.isfinite(g))
+    rng = np.random.default_rng(0)
+    h = 1e-5
+    for _ in range(5):
+        v = rng.normal(size=flat_p.shape)
+        v /= np.linalg.norm(v)
+        fd = (float(f(flat_p + h * v)) - float(f(flat_p - h * v))) / (2 * h)
+        np.testing.assert_allclose(g @ v, fd, rtol=1e-4, atol=1e-3)
+
+
+def test_gradient_matches_finite_differences():
+    code = "import test_refine; test_refine._gradient_check_x64()"
+    env = dict(os.environ, JAX_ENABLE_X64="1", PYTHONPATH=str(Path(__file__).parent))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
 
 
 def test_gradient_finite_without_data_and_far_from_it():
