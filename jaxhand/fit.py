@@ -33,8 +33,6 @@ from jaxhand import rotations as rot
 
 __all__ = ["KeypointFit", "fit_keypoints", "initial_pose"]
 
-_FREE_IDX = np.flatnonzero(H.FREE_DOF.ravel())
-
 
 class KeypointFit(eqx.Module):
     """Result of :func:`fit_keypoints`.
@@ -103,7 +101,7 @@ class _Config:
 
 def _unpack(params, base_pose: H.KinematicPose, base_shape: H.HandShape, fit_shape: bool):
     R = base_pose.palm_rotation @ rot.exp_so3(params["w"])
-    angles = jnp.zeros(H.N_JOINTS * 3).at[_FREE_IDX].set(params["angles"]).reshape(H.N_JOINTS, 3)
+    angles = H.angles_from_free(params["angles"])
     pose = H.KinematicPose(params["wrist"], R, angles)
     if not fit_shape:
         return pose, base_shape
@@ -155,7 +153,7 @@ def _solve(kp_obs, base_shape, limits, cfg: _Config, max_steps: int):
         params = {
             "wrist": pose0.wrist,
             "w": jnp.zeros(3),
-            "angles": angles0.ravel()[_FREE_IDX],
+            "angles": H.free_angles(angles0),
         }
         if cfg.fit_shape:
             params |= {

@@ -106,6 +106,18 @@ for _k in range(1, 5):
     FREE_DOF[3 * _k, :2] = True  # MCP: flexion, abduction
     FREE_DOF[3 * _k + 1 : 3 * _k + 3, 0] = True  # PIP, DIP: flexion
 del _k
+_FREE_INDEX = np.flatnonzero(FREE_DOF.ravel())
+
+
+def free_angles(angles) -> jax.Array:
+    """The 21 free angles (``FREE_DOF``, row-major) of joint angles (15, 3)."""
+    return jnp.asarray(angles).reshape(N_JOINTS * 3)[_FREE_INDEX]
+
+
+def angles_from_free(free) -> jax.Array:
+    """Joint angles (15, 3) with the 21 ``free`` angles set and the others zero."""
+    return jnp.zeros(N_JOINTS * 3).at[_FREE_INDEX].set(free).reshape(N_JOINTS, 3)
+
 
 # ----------------------------------------------------------------------------- anthropometry
 #

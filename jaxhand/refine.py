@@ -55,12 +55,11 @@ import optimistix as optx
 from jaxhand import hand as H
 from jaxhand import render as R
 from jaxhand import rotations as rot
-from jaxhand.camera import Intrinsics
+from jaxhand.camera import Intrinsics, pixel_rays_jax
 from jaxhand.observation import HandObservation
 
-__all__ = ["RefineConfig", "RefineOutput", "objective", "refine", "residuals"]
+__all__ = ["RefineConfig", "RefineOutput", "refine", "residuals"]
 
-_FREE_IDX = np.flatnonzero(H.FREE_DOF.ravel())
 _AXIS_SAMPLES = (-0.35, 0.0, 0.35)  # along each finger part's axis, fractions of its length
 _PALM_SAMPLES = np.array(
     [[x, y, 0.0] for x in (-0.35, 0.0, 0.35) for y in (-0.6, 0.0, 0.6)]
@@ -205,7 +204,6 @@ class _Data(eqx.Module):
     weight: jax.Array  # (P,) 1 for a sampled hand pixel, 0 for padding
     silhouette: jax.Array  # (S, S) distance (px) of each crop pixel to the nearest hand pixel
     origin: jax.Array  # (2,) crop origin (u0, v0)
-    any: jax.Array  # () the crop has hand pixels
 
 
 def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int = 0) -> _Data:
@@ -220,15 +218,13 @@ def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int
     top, idx = jax.lax.top_k(score, k)
     rows, cols = idx // S, idx % S
     z = obs.depth.reshape(-1)[idx]
-    u = (cols + obs.origin[0]).astype(jnp.float32)
-    v = (rows + obs.origin[1]).astype(jnp.float32)
-    x, y = (u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy
-    points = jnp.stack([x * z, y * z, z], axis=-1)
+    rays = pixel_rays_jax(cols + obs.origin[0], rows + obs.origin[1], intr)  # (P, 3), z = 1
+    points = rays * z[:, None]
     grid = jnp.stack(jnp.meshgrid(jnp.arange(S), jnp.arange(S), indexing="ij"), -1)
     sil = jnp.linalg.norm((grid - obs.nearest).astype(jnp.float32), axis=-1)
     weight = (top > 0).astype(jnp.float32)
-    return _Data(points, x, y, jnp.where(weight > 0, z, 1.0), weight, sil, obs.origin,
-                 jnp.any(valid))  # fmt: skip
+    return _Data(points, rays[:, 0], rays[:, 1], jnp.where(weight > 0, z, 1.0), weight, sil,
+                 obs.origin)  # fmt: skip
 
 
 def _bilinear(img, r, c):
@@ -253,9 +249,13 @@ class _Prior(eqx.Module):
     rotation: jax.Array
     angles: jax.Array  # (21,) free angles
 
+    @classmethod
+    def of(cls, pose: H.KinematicPose) -> _Prior:
+        return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles))
+
 
 def _pose(params, base_rotation):
-    angles = jnp.zeros(H.N_JOINTS * 3).at[_FREE_IDX].set(params["angles"]).reshape(H.N_JOINTS, 3)
+    angles = H.angles_from_free(params["angles"])
     return H.KinematicPose(params["wrist"], base_rotation @ rot.exp_so3(params["w"]), angles)
 
 
@@ -280,7 +280,8 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     u = intr.fx * s[:, 0] / z + intr.cx
     v = intr.fy * s[:, 1] / z + intr.cy
     px, in_crop = _bilinear(data.silhouette, v - data.origin[1], u - data.origin[0])
-    r_sil = jnp.where(in_crop & data.any, _rho(px * z / intr.fx / cfg.silhouette_sigma_mm, c), 0.0)
+    any_data = jnp.any(data.weight > 0)
+    r_sil = jnp.where(in_crop & any_data, _rho(px * z / intr.fx / cfg.silhouette_sigma_mm, c), 0.0)
     r_lim = limits.distance(pose.angles).ravel() / cfg.limit_sigma
     r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
@@ -290,20 +291,7 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
 
 def _params_from(pose: H.KinematicPose, base_rotation):
     w = rot.log_so3(base_rotation.T @ pose.palm_rotation)
-    return {"wrist": pose.wrist, "w": w, "angles": pose.angles.ravel()[_FREE_IDX]}
-
-
-def objective(pose: H.KinematicPose, prior_pose: H.KinematicPose, obs: HandObservation,
-              shape: H.HandShape, limits: H.JointLimits, intr: Intrinsics,
-              cfg: RefineConfig = RefineConfig()):  # fmt: skip
-    """Scalar objective Σ r² of ``pose`` (its free angles; the others are read as zero) given
-    the previous frame's ``prior_pose``: for tests and diagnostics."""
-    data = sample_data(obs, intr, cfg.n_points, cfg.seed)
-    prior = _Prior(prior_pose.wrist, prior_pose.palm_rotation,
-                   prior_pose.angles.ravel()[_FREE_IDX])  # fmt: skip
-    params = _params_from(pose, pose.palm_rotation)
-    r = residuals(params, pose.palm_rotation, data, prior, shape, limits, intr, cfg)
-    return jnp.sum(r * r)
+    return {"wrist": pose.wrist, "w": w, "angles": H.free_angles(pose.angles)}
 
 
 def refine(
@@ -321,8 +309,7 @@ def refine(
     data = sample_data(obs, intr, cfg.n_points, cfg.seed)
     pose0, _ = H.inverse(parts, shape)
     prev_pose, _ = H.inverse(previous, shape)
-    prior = _Prior(prev_pose.wrist, prev_pose.palm_rotation,
-                   prev_pose.angles.ravel()[_FREE_IDX])  # fmt: skip
+    prior = _Prior.of(prev_pose)
     base = pose0.palm_rotation
     args = (data, prior)
 
@@ -334,7 +321,7 @@ def refine(
         return jnp.sum(r * r)
 
     solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
-    start = _params_from(pose0, base)
+    start = from_max_sum = _params_from(pose0, base)
     c0 = cost(start)
     if cfg.from_previous:
         other = _params_from(prev_pose, base)
@@ -347,7 +334,7 @@ def refine(
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data
     keep = (c <= c0) & obs.ok
-    value = jax.tree.map(lambda v, s: jnp.where(keep, v, s), sol.value, _params_from(pose0, base))
+    value = jax.tree.map(lambda v, s: jnp.where(keep, v, s), sol.value, from_max_sum)
     pose = _pose(value, base)
     return RefineOutput(
         pose=pose,

@@ -127,7 +127,7 @@ def device_step(
         collision_ran=ran & ~no_data,
         crossing_after=crossing_after,
         no_data=no_data,
-        refined=refined & ~no_data,
+        refined=refined,
         refine_cost_before=cost_before,
         refine_cost=cost,
     )

@@ -103,7 +103,7 @@ def _gradient_check_x64() -> None:
         lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t
     )
     data = f64(RF.sample_data(obs, INTR, CFG.n_points))
-    prior = f64(RF._Prior(pose.wrist, pose.palm_rotation, pose.angles.ravel()[RF._FREE_IDX]))
+    prior = f64(RF._Prior.of(pose))
     base = jnp.asarray(start.palm_rotation, jnp.float64)
     flat_p, unravel = jax.flatten_util.ravel_pytree(f64(RF._params_from(start, base)))
     shape, limits = f64(SHAPE), f64(LIMITS)
@@ -141,7 +141,7 @@ def test_gradient_finite_without_data_and_far_from_it():
     grazing = dataclasses.replace(  # palm edge-on to the camera
         grazing, palm_rotation=jnp.asarray(np.eye(3)[:, [1, 2, 0]] * [1, 1, 1], jnp.float32)
     )
-    prior = RF._Prior(pose.wrist, pose.palm_rotation, pose.angles.ravel()[RF._FREE_IDX])
+    prior = RF._Prior.of(pose)
 
     @jax.jit
     def value_and_grad(params, base, data):
