@@ -166,6 +166,41 @@ def test_motions_play_whole_movements():
         motions.motion_frames("wave", 3, p)
 
 
+def test_hand_rests_on_the_table_never_through_it():
+    """scene.on_table: every frame of the reach keeps the hand (and the held ball) out of the
+    table top, the resting hand touches it, and the ball neither jumps nor floats."""
+    sc, _ = synth.make_scene(3)
+    p = synth.subject_motion_params(sc, 3)
+    raw = motions.motion_frames("reach", 60, p)
+    new = scene.on_table(sc, raw)
+    r = sc.ball_radius_mm
+    low_raw = [scene._lowest(sc.skeleton, mf, r) for mf in raw]
+    assert min(low_raw) < -10.0  # the keyframes alone would reach through the table
+    for mf in new:  # a NumPy check of the lowest hand sphere, independent of _lowest
+        mesh = handmesh.pose_hand(sc.skeleton, mf.wrist, mf.palm_rotation, mf.angles).mesh
+        hand = mesh.node_label < handmesh.FOREARM_LABEL
+        assert (mesh.centres[hand, 2] - mesh.radii[hand]).min() > -1e-6
+        if mf.ball_held:
+            assert mf.ball[2] - r > -1e-6
+    mesh = handmesh.pose_hand(sc.skeleton, new[0].wrist, new[0].palm_rotation,
+                              new[0].angles).mesh  # fmt: skip
+    hand = mesh.node_label < handmesh.FOREARM_LABEL
+    assert abs((mesh.centres[hand, 2] - mesh.radii[hand]).min()) < 1e-6  # resting on it
+    balls = np.array([mf.ball for mf in new])
+    held = np.array([mf.ball_held for mf in new])
+    assert np.allclose(balls[~held, 2], r)  # on the table until grasped
+    steps = np.linalg.norm(np.diff(balls, axis=0), axis=1)
+    assert steps.max() < 40.0  # carried, no jump at the grasp (60 frames: fast motion)
+    g = int(np.argmax(held))
+    assert steps[g - 1] < 1e-6  # the grasp frame takes the ball where it lay
+    for a, b in zip(raw, new, strict=True):  # only lifted: the same angles and palm
+        np.testing.assert_array_equal(a.angles, b.angles)
+        assert np.all(b.wrist[:2] == a.wrist[:2]) and b.wrist[2] >= a.wrist[2]
+    abd = motions.motion_frames("abduction", 5, p)  # a raised hand is left alone
+    for a, b in zip(abd, scene.on_table(sc, abd), strict=True):
+        np.testing.assert_array_equal(a.wrist, b.wrist)
+
+
 def test_scene_confusers_are_in_view(open_hand):
     sc, mf, fr = open_hand
     lab = fr.rendered.label

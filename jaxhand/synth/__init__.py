@@ -190,7 +190,7 @@ def make_recording(
     sensor_model = sensor_model or KinectV1()
     sc, subject = make_scene(seed, hand_scale, intrinsics)
     params = subject_motion_params(sc, seed)
-    mfs = motions.motion_frames(motion, n, params)
+    mfs = scene.on_table(sc, motions.motion_frames(motion, n, params))
     if first is not None:
         if int(first) < 1:
             raise ValueError(f"first must be >= 1, got {first}")

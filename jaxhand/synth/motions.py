@@ -11,7 +11,9 @@ ball's centre (or None). A recording of N frames at 30 frames/s samples s = i / 
   after the other (§3.4), then a rapid arm movement at the end, as in the thesis's sequence.
 * ``reach`` (180 frames): skilled reaching — from rest on the table, reach forward while
   opening the hand, grasp a small ball, bring it back and up, palm to the camera, so that the
-  ball hides the palm and the fingers' pads.
+  ball hides the palm and the fingers' pads. The keyframes place the hand; ``scene.on_table``
+  then lifts it where it would reach through the table (the resting hand lies on it) and
+  puts the ball where the grasping fingertips close on it.
 * ``fast`` (60 frames): quick arm movement, the open hand sweeping at up to ≈ 2 m/s.
 * ``cross`` (180 frames): fingertips touching (thumb to index, thumb to little) and the index
   crossing over the middle finger.
@@ -174,7 +176,7 @@ def reach(s: float, p: dict) -> MotionFrame:
     """Reach, open, grasp the ball, bring it back (the ball rides in the hand once grasped)."""
     hl = p["hand_length"]
     ball_local = np.array([0.50 * hl, 0.05 * hl, -(0.085 * hl + 24.0)])  # ball in the palm frame
-    rest_R = palm_frame([0.2, -1.0, -0.30], [0.0, 0.25, 1.0])
+    rest_R = palm_frame([0.2, -1.0, -0.10], [0.0, 0.25, 1.0])  # palm down, nearly flat
     grasp_R = palm_frame([0.05, -1.0, -0.35], [0.55, 0.2, 1.0])  # turned a little thumb-up
     ball0 = BALL_ON_TABLE + p["offset"] * np.array([1.0, 1.0, 0.0])
     grasp_w = ball0 - grasp_R @ ball_local
@@ -191,7 +193,7 @@ def reach(s: float, p: dict) -> MotionFrame:
     pre_w = grasp_w + grasp_R @ np.array([-25.0, 0.0, 45.0])  # above and behind the ball
     raised_R = palm_frame(RAISED_FINGERS, RAISED_DORSAL)  # shows the ball to the camera
     back_w = RAISED_WRIST + np.array([10.0, -30.0, -20.0])
-    rest_a = NEUTRAL * 1.6 + _fingers_delta(20.0)
+    rest_a = NEUTRAL + _fingers_delta(15.0)  # relaxed, fingers a little curled
     keys = [
         (0.00, {"w": rest_w, "x": rest_R[:, 0], "z": rest_R[:, 2], "a": rest_a}),
         (0.08, {"w": rest_w, "x": rest_R[:, 0], "z": rest_R[:, 2], "a": rest_a}),

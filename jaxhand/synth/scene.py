@@ -31,6 +31,7 @@ __all__ = [
     "arm_elbow",
     "backdrop",
     "look_at",
+    "on_table",
     "render",
 ]
 
@@ -316,6 +317,47 @@ def backdrop(scene: Scene) -> Backdrop:
     label = np.where(nearer, sl, label)
     rgb = _shade(scene, depth.ravel(), normal.reshape(-1, 3), label.ravel(), hp.reshape(-1, 3))
     return Backdrop(depth, normal, label, rgb.reshape(depth.shape + (3,)))
+
+
+def _lowest(skel: hm.HandSkeleton, mf, ball_radius: float, ball=None) -> float:
+    """Height (world z, mm) of the lowest surface point of the posed hand (and of ``ball``)."""
+    mesh = hm.pose_hand(skel, mf.wrist, mf.palm_rotation, mf.angles).mesh
+    hand = mesh.node_label < hm.FOREARM_LABEL
+    low = float(np.min(mesh.centres[hand, 2] - mesh.radii[hand]))
+    return low if ball is None else min(low, float(ball[2]) - ball_radius)
+
+
+def on_table(scene: Scene, frames: list) -> list:
+    """The motion frames (``motions.MotionFrame``) with the hand kept out of the table top.
+
+    A hand that would reach through the table (z < 0) is lifted, wrist and held ball together,
+    until its lowest point rests on it: a resting hand lies on the table, and a grasp cannot
+    put fingers where no camera sees them. A ball held from frame g on gets its place from the
+    lifted hand at g: it rests on the table beneath the centroid of the thumb, index and middle
+    fingertips (a precision grasp), stays there before g and moves rigidly with the hand after
+    it, so it neither jumps nor floats. Frames that stay above the table are unchanged."""
+    skel, r = scene.skeleton, scene.ball_radius_mm
+    up = np.array([0.0, 0.0, 1.0])
+    out = [dataclasses.replace(mf, wrist=np.asarray(mf.wrist, float)
+                               + max(0.0, -_lowest(skel, mf, r)) * up)
+           for mf in frames]  # fmt: skip
+    held = [i for i, mf in enumerate(out) if mf.ball is not None and mf.ball_held]
+    if not held:
+        return out
+    g = out[held[0]]
+    tips = hm.pose_hand(skel, g.wrist, g.palm_rotation, g.angles).joints[:3, 3]
+    ball0 = np.array([*tips.mean(axis=0)[:2], r])
+    local = g.palm_rotation.T @ (ball0 - g.wrist)
+    for i, mf in enumerate(out):
+        if mf.ball is None:
+            continue
+        if not mf.ball_held:
+            out[i] = dataclasses.replace(mf, ball=ball0.copy())
+            continue
+        ball = mf.wrist + mf.palm_rotation @ local
+        lift = max(0.0, -_lowest(skel, mf, r, ball))
+        out[i] = dataclasses.replace(mf, wrist=mf.wrist + lift * up, ball=ball + lift * up)
+    return out
 
 
 def render(
