@@ -148,3 +148,31 @@ def test_hand_point_follows_the_data_without_a_tracker():
         r = seg.segment(f)
     assert np.linalg.norm(r.next_hand_point - palm) < 12.0
     assert np.linalg.norm(r.next_hand_point - palm0) > 30.0
+
+
+def test_arm_fit_that_cuts_the_palm_is_not_trusted(monkeypatch):
+    """An arm fit whose wrist plane runs through the palm (a wrong straight fit, as for a raised
+    hand whose forearm hides behind it) would leave a sliver of the hand: the hand-point ball
+    is used instead, the frame flagged, and the wrong arm neither reported nor remembered."""
+    import jaxhand.segment.pipeline as pipeline
+
+    s = seated_scene(distance=1300.0)
+    f = _frame(s)
+    good = Segmenter(KINECT_V1, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    assert "arm_cuts_palm" not in good.flags and _iou(good.hand_mask, s["hand"]) > 0.95
+    real_fit = pipeline.fit_arm
+
+    def wrong_fit(*args, **kwargs):  # the same fit with its wrist moved 60 mm into the hand
+        arm = real_fit(*args, **kwargs)
+        return dataclasses.replace(arm, wrist=arm.wrist + 60.0 * arm.lower_dir)
+
+    monkeypatch.setattr(pipeline, "fit_arm", wrong_fit)
+    seg = Segmenter(KINECT_V1, skin=SKIN, seed=0)
+    r = seg.segment(f, hand_point=s["palm"])
+    assert "arm_cuts_palm" in r.flags and r.ok
+    assert (r.hand_mask & s["hand"]).sum() > 0.9 * s["hand"].sum()  # the hand is kept
+    assert not np.isfinite(np.asarray(r.observation.arm)).any() and seg.last_arm is None
+    off = Segmenter(KINECT_V1, config=SegmentConfig(arm_keep=0.0), skin=SKIN, seed=0)
+    r0 = off.segment(f, hand_point=s["palm"])  # without the check: the sliver
+    assert "arm_cuts_palm" not in r0.flags
+    assert (r0.hand_mask & s["hand"]).sum() < 0.6 * s["hand"].sum()

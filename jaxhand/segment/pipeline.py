@@ -70,6 +70,8 @@ class SegmentConfig:
     straight_from_shoulder: bool = False  # place a straight arm's elbow from the last shoulder
     # hand points (step 7)
     max_hand_mm: float = 230.0
+    arm_keep: float = 0.6  # a wrist cut keeping less than this share of the hand-point ball
+    # (the hand without an arm fit) disagrees with the hand: the ball is used (Segmenter._cuts_palm)
     rescue_above_plane_mm: float = 4.0  # plane pixels this far above it, touching the hand
     crop_size: int = DEFAULT_CROP_SIZE
     min_hand_points: int = 20
@@ -81,7 +83,9 @@ class SegmentResult:
     images for pictures (``plane``, ``skin_m2`` the squared Mahalanobis distance of eq. 2.1,
     ``skin``, ``skin_region``, ``region``, ``hand``); ``timings_ms`` the time of each step;
     ``flags`` what went wrong or was skipped (``empty``, ``depth_only``, ``no_plane``,
-    ``no_hand_point``, ``no_skin``, ``no_region``, ``no_arm``, ``few_hand_points``, ``error``).
+    ``no_hand_point``, ``no_skin``, ``no_region``, ``no_arm``, ``arm_cuts_palm`` (the arm fit's
+    wrist cut keeps much less than the ball around the hand point: the hand is then that ball,
+    as without an arm), ``few_hand_points``, ``error``).
     ``next_hand_point`` is this frame's palm estimate (the hand point rule without a tracker)."""
 
     hand_mask: np.ndarray
@@ -312,37 +316,59 @@ class Segmenter:
             arm = self._calibrate(arm, pts[nok], normals[nok], hp)
         lap("arm")
         # step 7: hand pixels
-        if arm.ok:
+        arm_ok = arm.ok
+        if arm_ok:
             hand = hand_pixels(depth, region, intr, wrist=arm.wrist, lower_dir=arm.lower_dir,
                                max_hand_mm=cfg.max_hand_mm)  # fmt: skip
             next_hp = arm.wrist + cfg.arm.palm_offset_mm * arm.lower_dir
             if own_hp and arm.straight:  # the wrist hung on our own hand point: follow the data
                 next_hp = self._follow(depth, region, hp, arm.lower_dir)
+            ball = self._cuts_palm(depth, region, hand, hp)
+            if ball is not None:
+                flags.append("arm_cuts_palm")
+                arm_ok, hand = False, ball
+                next_hp = self._follow(depth, region, hp, self._last_dir)
         else:
             flags.append("no_arm")
             hand = hand_pixels(depth, region, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
             next_hp = self._follow(depth, region, hp, self._last_dir)  # follow the data
         if plane is not None and cfg.rescue_above_plane_mm > 0 and hand.any():
-            hand = self._rescue(raw_depth, pf.mask, plane, hand, arm, hp)
+            hand = self._rescue(raw_depth, pf.mask, plane, hand,
+                                arm if arm_ok else ArmFit.failed(0), hp)  # fmt: skip
         images["hand"] = hand
         n_hand = int(hand.sum())
         if n_hand < cfg.min_hand_points:
             flags.append("few_hand_points")
         obs = make_observation(
-            depth, hand, hp, intr, arm=arm.points if arm.ok else None,
+            depth, hand, hp, intr, arm=arm.points if arm_ok else None,
             crop_size=cfg.crop_size, min_points=cfg.min_hand_points,
         )  # fmt: skip
         lap("observation")
         self.last_hand_point = next_hp
-        self.last_arm = arm if arm.ok else None
-        if arm.ok:
+        self.last_arm = arm if arm_ok else None
+        if arm_ok:
             self._last_dir = arm.lower_dir
-        if arm.ok and not arm.straight:
+        if arm_ok and not arm.straight:
             self.last_shoulder = arm.shoulder
         return SegmentResult(
             hand_mask=hand, region_mask=region, arm=arm, hand_point=hp, next_hand_point=next_hp,
             observation=obs, flags=tuple(flags), images=images, timings_ms=t, plane=plane,
         )  # fmt: skip
+
+    def _cuts_palm(self, depth, region, hand, hp):
+        """The hand-point ball (the region within ``max_hand_mm / 2`` of the previous palm, the
+        hand pixels without an arm fit) when the arm's wrist cut keeps less than ``arm_keep``
+        of its size, else None. A cut that keeps so little disagrees with the hand: e.g. a
+        raised hand whose forearm is hidden behind it, where a wrong straight fit puts the
+        wrist into the palm. (A right cut keeps about as many pixels as the ball, which takes
+        in some forearm and loses the farthest fingertips: 0.87–1.06 on the reach recording.)"""
+        cfg = self.config
+        if cfg.arm_keep <= 0:
+            return None
+        ball = hand_pixels(depth, region, self.intrinsics, hand_point=hp,
+                           max_hand_mm=cfg.max_hand_mm)  # fmt: skip
+        n = int(ball.sum())
+        return ball if n >= cfg.min_hand_points and int(hand.sum()) < cfg.arm_keep * n else None
 
     def _calibrate(self, arm: ArmFit, pts, normals, hp) -> ArmFit:
         """Forearm length from the init wrist and this frame's elbow (see :meth:`set_init`)."""
