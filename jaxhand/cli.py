@@ -72,6 +72,8 @@ def _tracker_config(args: argparse.Namespace):
         )
     if args.refine:
         config = dataclasses.replace(config, step=dataclasses.replace(config.step, refinement=True))
+    if args.predict is not None:
+        config = dataclasses.replace(config, prediction=args.predict)
     return config
 
 
@@ -142,6 +144,16 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
         "--refine",
         action="store_true",
         help="refine each frame's max-sum result continuously (optimistix LM, jaxhand.refine)",
+    )
+    p.add_argument(
+        "--predict",
+        type=float,
+        nargs="?",
+        const=1.0,
+        default=None,
+        metavar="FACTOR",
+        help="constant-velocity prediction of the hand's position (FACTOR in [0, 1] damps it; "
+        "alone: 1)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -31,6 +31,9 @@ from jaxhand.step import StepConfig, device_step
 
 __all__ = ["FrameResult", "HandState", "QUALITY_COLUMNS", "Tracker", "TrackerConfig"]
 
+MAX_MOVE_MM = 100.0
+"""The largest palm displacement per frame the motion prediction extrapolates (mm)."""
+
 QUALITY_COLUMNS = (
     "n_points",
     "outlier_share",
@@ -60,6 +63,11 @@ class TrackerConfig:
     skin model before tracking (§2.8); ``low_quality_outlier_share``: frames whose outlier share
     exceeds it are flagged ``low_quality``; ``seed``: the host RANSAC's random seed (reseeded
     per frame from it and the frame's index, so that a resumed run repeats an uninterrupted one).
+    ``prediction``: constant-velocity motion model (beyond the thesis, which centres everything
+    on the previous frame): the previous pose and the hand point are moved by ``prediction`` ×
+    the palm's last displacement before the hypotheses are drawn around them (0 = the thesis;
+    1 = full constant velocity; in between, a damped prediction). A frame without data sets
+    the velocity to zero, and it is capped at ``MAX_MOVE_MM`` per frame (3 m/s at 30 frames/s).
     """
 
     step: StepConfig = StepConfig()
@@ -67,7 +75,12 @@ class TrackerConfig:
     fit_shape: bool = True
     skin_training_frames: int = 30
     low_quality_outlier_share: float = 0.5
+    prediction: float = 0.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.prediction <= 1.0:
+            raise ValueError(f"prediction must be in [0, 1], got {self.prediction}")
 
     @classmethod
     def with_hypotheses(
@@ -94,17 +107,27 @@ def _asdict(obj):
 
 class HandState(eqx.Module):
     """The tracker's state between frames: the 16 part poses and the kinematic angles (15, 3)
-    of the last frame (the angular windows of §2.6.7 are centred on them)."""
+    of the last frame (the angular windows of §2.6.7 are centred on them), and ``velocity``
+    (3,), the palm centre's displacement over the last frame in mm (for
+    ``TrackerConfig.prediction``; zero at the start)."""
 
     parts: H.PartPoses
     angles: jax.Array
+    velocity: jax.Array
 
     @classmethod
-    def from_parts(cls, parts: H.PartPoses, shape: H.HandShape) -> HandState:
+    def from_parts(cls, parts: H.PartPoses, shape: H.HandShape, velocity=None) -> HandState:
         parts = H.PartPoses(jnp.asarray(parts.centre, jnp.float32),
                             jnp.asarray(parts.rotation, jnp.float32))  # fmt: skip
         angles, _ = H.joint_angles(parts, shape)
-        return cls(parts, angles)
+        v = jnp.zeros(3, jnp.float32) if velocity is None else jnp.asarray(velocity, jnp.float32)
+        return cls(parts, angles, v)
+
+    def predicted(self, factor: float) -> H.PartPoses:
+        """The part poses moved by ``factor`` × ``velocity`` (the constant-velocity guess)."""
+        if factor == 0.0:
+            return self.parts
+        return H.PartPoses(self.parts.centre + factor * self.velocity, self.parts.rotation)
 
     @classmethod
     def from_pose(cls, pose: H.KinematicPose, shape: H.HandShape) -> HandState:
@@ -225,9 +248,10 @@ class Tracker:
         if self.segmenter is None:
             raise RuntimeError("call Tracker.prepare(recording) (or track) before step")
         t0 = time.perf_counter()
-        seg = self._segment(frame, state.parts.centre[0])
+        prev = state.predicted(self.config.prediction)
+        seg = self._segment(frame, prev.centre[0])
         t1 = time.perf_counter()
-        dev = device_step(state.parts, state.angles, seg.observation, self.shape, self.limits,
+        dev = device_step(prev, state.angles, seg.observation, self.shape, self.limits,
                           self.intrinsics, self.config.step)  # fmt: skip
         out = jax.device_get(dev)
         t2 = time.perf_counter()
@@ -278,7 +302,11 @@ class Tracker:
             quality=quality,
             flags=flags,
         )
-        return HandState(dev.parts, dev.angles), result  # stays on the device
+        # no extrapolation from a frame without data (it would run away), nor beyond 3 m/s
+        move = dev.parts.centre[0] - state.parts.centre[0]
+        move = move * jnp.minimum(1.0, MAX_MOVE_MM / jnp.maximum(jnp.linalg.norm(move), 1e-6))
+        velocity = jnp.where(no_data, 0.0, move)
+        return HandState(dev.parts, dev.angles, velocity), result  # stays on the device
 
     # ------------------------------------------------------------------ a recording
 

@@ -8,10 +8,11 @@ import jax.monitoring
 import numpy as np
 import pytest
 
+from jaxhand import tracker as tracker_module
 from jaxhand.io import open_recording
 from jaxhand.run import track_recording
 from jaxhand.synth import make_recording
-from jaxhand.tracker import Tracker, TrackerConfig
+from jaxhand.tracker import HandState, Tracker, TrackerConfig
 
 CONFIG = TrackerConfig.with_hypotheses(7, 3, 27, skin_training_frames=4)
 FRAMES = 6
@@ -111,6 +112,67 @@ def test_interrupted_and_resumed_equals_uninterrupted(recording, tmp_path, monke
     run = track_recording(recording, tmp_path / "b", config=CONFIG, resume=True, progress=False)
     assert run["frames_done"] == FRAMES
     assert _result_files(tmp_path / "a") == _result_files(tmp_path / "b")
+
+
+PREDICTED = dataclasses.replace(CONFIG, prediction=1.0)  # host-side: the same compiled step
+
+
+def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
+    """With ``prediction`` the hypotheses and the hand point are centred on the previous pose
+    moved by the last palm displacement; the new velocity is the palm's observed displacement
+    (from the unmoved previous pose), and a frame without data zeroes it."""
+    seen = {}
+    real_step, real_segment = tracker_module.device_step, Tracker._segment
+
+    def device_step(prev, *args):
+        seen["prev"] = np.asarray(prev.centre)
+        return real_step(prev, *args)
+
+    def segment(self, frame, hand_point):
+        seen["hand_point"] = np.asarray(hand_point)
+        return real_segment(self, frame, hand_point)
+
+    monkeypatch.setattr(tracker_module, "device_step", device_step)
+    monkeypatch.setattr(Tracker, "_segment", segment)
+    tracker = Tracker(PREDICTED)
+    start = tracker.prepare(recording)
+    v = np.array([6.0, -4.0, 3.0], np.float32)
+    state = HandState.from_parts(start.parts, tracker.shape, velocity=v)
+    new, res = tracker.step(state, recording[0], position=0)
+    c0 = np.asarray(start.parts.centre)
+    np.testing.assert_allclose(seen["prev"], c0 + v, atol=1e-4)
+    np.testing.assert_allclose(seen["hand_point"], c0[0] + v, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(new.velocity), res.centre[0] - c0[0], atol=1e-4)
+    zero = dataclasses.replace(recording[1], depth_mm=np.zeros_like(recording[1].depth_mm))
+    after, res = tracker.step(new, zero, position=1)
+    assert "no_data" in res.flags and not np.asarray(after.velocity).any()
+    np.testing.assert_allclose(res.centre, seen["prev"], atol=1e-4)  # kept the prediction
+    with pytest.raises(ValueError, match="prediction"):
+        TrackerConfig(prediction=1.5)
+
+
+def test_resumed_run_with_prediction_equals_uninterrupted(recording, tmp_path, monkeypatch):
+    """The velocity is rebuilt from the frames written, so a resumed predicted run repeats the
+    uninterrupted one."""
+    a = track_recording(recording, tmp_path / "a", config=PREDICTED, progress=False)
+    assert a["config"]["prediction"] == 1.0
+    step = Tracker.step
+
+    def interrupted(self, state, frame, *, position=None):
+        if position == 4:
+            raise KeyboardInterrupt
+        return step(self, state, frame, position=position)
+
+    monkeypatch.setattr(Tracker, "step", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        track_recording(recording, tmp_path / "b", config=PREDICTED, progress=False)
+    monkeypatch.setattr(Tracker, "step", step)
+    track_recording(recording, tmp_path / "b", config=PREDICTED, resume=True, progress=False)
+    assert _result_files(tmp_path / "a") == _result_files(tmp_path / "b")
+    plain = tmp_path / "plain"  # and the prediction does change the result
+    track_recording(recording, plain, config=CONFIG, progress=False)
+    assert not np.array_equal(np.load(plain / "keypoints.npy"),
+                              np.load(tmp_path / "a" / "keypoints.npy"))  # fmt: skip
 
 
 def test_recording_without_init_is_a_clear_error(tmp_path):

@@ -50,7 +50,10 @@ class SegmentConfig:
     skin_threshold: float = 13.8
     skin_close_px: int = 1
     skin_patch_mm: float = 100.0  # training patch radius: the whole hand around the palm
-    # depth segmentation (§2.2.2)
+    # depth segmentation (§2.2.2); then, beyond the thesis, the skin pixels within max_hand_mm/2
+    # of the hand point join the region even where they are not connected to the seed (a hand
+    # split by a held ball or by shadow holes between the fingers)
+    skin_near_hand: bool = True
     patch_radius_mm: float = 60.0
     patch_tau_mm: float | None = None
     min_arc_mm: float = 8.0
@@ -291,6 +294,8 @@ class Segmenter:
             max_patches=cfg.max_patches, branching=cfg.branching,
         )  # fmt: skip
         region = prop.mask
+        if skin_on and cfg.skin_near_hand:  # the hand's skin cut off from the seed's component
+            region = region | self._near(depth, skin, hp, 0.5 * cfg.max_hand_mm)
         images["region"] = region
         lap("region")
         if not region.any():
@@ -469,6 +474,14 @@ class Segmenter:
             return (0.0, 0.0)
         e1, e2 = self._offset_axes(g, v)
         return (float((palm - g) @ e1), float((palm - g) @ e2))
+
+    def _near(self, depth, mask, hp, radius_mm):
+        """The pixels of ``mask`` whose points lie within ``radius_mm`` of ``hp``."""
+        rows, cols, pts = region_points(depth, mask, self.intrinsics)
+        out = np.zeros(mask.shape, bool)
+        sel = np.linalg.norm(pts - np.asarray(hp, float), axis=1) < radius_mm
+        out[rows[sel], cols[sel]] = True
+        return out
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is
