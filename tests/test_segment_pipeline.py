@@ -176,3 +176,22 @@ def test_arm_fit_that_cuts_the_palm_is_not_trusted(monkeypatch):
     r0 = off.segment(f, hand_point=s["palm"])  # without the check: the sliver
     assert "arm_cuts_palm" not in r0.flags
     assert (r0.hand_mask & s["hand"]).sum() < 0.6 * s["hand"].sum()
+
+
+def test_hand_split_from_the_seed_is_kept():
+    """A hand cut in two by a band without depth (a held ball's shadow, holes between the
+    fingers): the skin beyond the band, near the hand point, still joins the region."""
+    s = seated_scene(distance=1300.0)
+    rows, cols = np.nonzero(s["hand"])
+    cut = int(np.median(cols))  # a 3-pixel band through the middle of the hand
+    depth = s["depth"].copy()
+    band = np.zeros_like(s["hand"])
+    band[rows.min() - 5 : rows.max() + 6, cut - 1 : cut + 2] = True
+    depth[band] = 0.0
+    f = Frame(index=0, timestamp=0.0, depth_mm=depth, color=s["color"])
+    hand = s["hand"] & ~band
+    r = Segmenter(KINECT_V1, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    off = SegmentConfig(skin_near_hand=False)
+    r0 = Segmenter(KINECT_V1, config=off, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    assert _iou(r.hand_mask, hand) > 0.95
+    assert _iou(r0.hand_mask, hand) < _iou(r.hand_mask, hand) - 0.1  # the thesis's rule loses it
