@@ -1,9 +1,11 @@
 """The host segmentation of one frame: Algorithm 3 steps 1–7, ending in a HandObservation.
 
 Steps: point cloud → table plane removed (:mod:`.plane`) → skin region holding the hand point
-(:mod:`.skin`, :mod:`.region`) → depth segmentation by circular patches → point normals
-(:mod:`.normals`) → two-cylinder arm fit (:mod:`.arm`) → hand pixels distal of the wrist
-(:mod:`.hand_points`) → :func:`jaxhand.observation.make_observation`. Frames without colour,
+(:mod:`.skin`, :mod:`.region`) → depth segmentation by circular patches, plus the skin near
+the hand point that is cut off from the seed (ours) → point normals (:mod:`.normals`) →
+two-cylinder arm fit (:mod:`.arm`) → hand pixels distal of the wrist (:mod:`.hand_points`;
+the ball around the hand point instead when the fit's wrist cut disagrees with the hand,
+ours) → :func:`jaxhand.observation.make_observation`. Frames without colour,
 or a :class:`Segmenter` without a skin model, run depth-only: no skin step, plane removal,
 depth connectivity and the arm fit do the work. Bad input (an empty frame, no region, no arm)
 gives a result whose observation has ``ok`` False and whose ``flags`` say why; ``segment``
