@@ -37,7 +37,10 @@ is fixed, so the step stays one jitted function) from the better (lower objectiv
 starts — the max-sum result and the previous frame's refined pose — so that a max-sum choice
 that jumped to a wrong configuration does not survive when the smooth continuation explains the
 data better. (Solving from both, vmapped, and keeping the better solution doubles the time and
-compiles in 38 s instead of 16 s on our 2-core machine.)
+compiles in 38 s instead of 16 s on our 2-core machine.) Then each digit in turn is tried
+straightened (``open_angles``) and kept so where that lowers the objective: a finger that
+stays folded while the real one opens gets no gradient from the robust points term (its
+data lie beyond the loss's scale), and so it would stay folded (our ``flex`` sequence's thumb).
 
 A frame without usable data (``obs.ok`` False) is not refined.
 """
@@ -74,7 +77,8 @@ class RefineConfig:
     ``steps`` LM iterations (fixed budget); ``n_points`` hand pixels sampled per frame;
     ``*_sigma*`` the scale of each residual (its weight is 1/σ²); ``*_robust*`` the Geman–McClure
     scale c of a term, in units of its σ; ``from_previous`` start from the previous
-    frame's refined pose when its objective is lower than the max-sum result's.
+    frame's refined pose when its objective is lower than the max-sum result's; ``reopen``
+    then try each digit straightened (``open_angles``) and keep it so where the objective falls.
     """
 
     steps: int = 8
@@ -88,6 +92,7 @@ class RefineConfig:
     temporal_rotation_sigma: float = float(np.deg2rad(20.0))
     temporal_angle_sigma: float = float(np.deg2rad(25.0))
     from_previous: bool = True
+    reopen: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -289,6 +294,21 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     return jnp.concatenate([r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang])
 
 
+# the free angles (hand.FREE_DOF, row-major) of each digit: thumb CMC f, a, t, MCP, IP; then
+# for each finger MCP f, a, PIP, DIP
+DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k + 5))
+                   for k in range(5))  # fmt: skip
+_FLEXIONS = (0, 3, 4)  # of the thumb's five; of a finger's four: 0, 2, 3
+
+
+def open_angles(free, digit: int):
+    """The free angles with digit ``digit`` (0 thumb … 4 little) straightened: its flexions 0
+    (a finger keeps its MCP abduction; the thumb keeps its CMC abduction and twist)."""
+    idx = np.asarray(DIGIT_FREE[digit])
+    flex = idx[list(_FLEXIONS)] if digit == 0 else idx[[0, 2, 3]]
+    return free.at[flex].set(0.0)
+
+
 def _params_from(pose: H.KinematicPose, base_rotation):
     w = rot.log_so3(base_rotation.T @ pose.palm_rotation)
     return {"wrist": pose.wrist, "w": w, "angles": H.free_angles(pose.angles)}
@@ -330,6 +350,14 @@ def refine(
         start = jax.tree.map(lambda a, b: jnp.where(use_prev, b, a), start, other)
     else:
         use_prev = jnp.asarray(False)
+    if cfg.reopen:  # a digit stuck folded while it opened: no gradient reaches it (robust loss)
+        best = cost(start)
+        for digit in range(5):
+            cand = dict(start, angles=open_angles(start["angles"], digit))
+            cc = cost(cand)
+            better = cc < best
+            start = jax.tree.map(lambda a, b, m=better: jnp.where(m, b, a), start, cand)
+            best = jnp.minimum(best, cc)
     sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data

@@ -194,6 +194,40 @@ def test_previous_start_wins_when_max_sum_jumped():
     assert np.linalg.norm(kp - np.asarray(H.keypoints(parts_true, SHAPE)), axis=-1).mean() < 2.0
 
 
+def test_a_finger_stuck_folded_is_reopened():
+    """Data of an open index finger, a start with it folded into the palm: the robust points
+    term gives no gradient out of the fold, the reopen candidates do (and the other digits,
+    already right, are not touched)."""
+    truth = _pose(9, spread=0.1)
+    free = H.free_angles(truth.angles)
+    truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 1)))
+    obs, parts_true = _observe(truth)
+    folded = (
+        H.free_angles(truth.angles)
+        .at[np.asarray(RF.DIGIT_FREE[1])[[0, 2, 3]]]
+        .set(jnp.deg2rad(jnp.array([80.0, 95.0, 60.0])))
+    )
+    start = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(folded)), SHAPE)
+    kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+    errs = {}
+    for reopen in (True, False):
+        cfg = dataclasses.replace(CFG, reopen=reopen)
+        out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
+        e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+        errs[reopen] = e[5:9].mean()  # the index finger's keypoints
+    assert errs[True] < 3.0 and errs[False] > 15.0, errs
+
+
+def test_open_angles_straighten_one_digit():
+    free = jnp.arange(1.0, 22.0)
+    for digit in range(5):
+        out = np.asarray(RF.open_angles(free, digit))
+        changed = np.flatnonzero(out != np.asarray(free))
+        idx = np.asarray(RF.DIGIT_FREE[digit])
+        assert set(changed) <= set(idx) and len(changed) == 3 and not out[changed].any()
+    assert sorted(i for d in RF.DIGIT_FREE for i in d) == list(range(21))
+
+
 def test_no_data_is_not_refined():
     pose = _pose(8)
     empty = make_observation(np.zeros((480, 640), np.float32), np.zeros((480, 640), bool),
