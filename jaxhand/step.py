@@ -89,9 +89,16 @@ def device_step(
     limits: H.JointLimits,
     intrinsics: Intrinsics,
     config: StepConfig = StepConfig(),
+    anchor: H.PartPoses | None = None,
 ) -> StepOutput:
     """One tracking step from the previous part poses and angles (15, 3) and this frame's
-    observation. Compiled once per (``intrinsics``, ``config``) and array shapes."""
+    observation. Compiled once per (``intrinsics``, ``config``) and array shapes.
+
+    ``anchor``: the previous frame's pose itself when ``prev`` is a prediction of it (the
+    tracker's motion model); the refinement's second start and temporal centre, and the pose
+    kept by a frame without data, so that a wrong prediction cannot carry the hand away.
+    Default: ``prev``."""
+    anchor = prev if anchor is None else anchor
     hyp = hypotheses.generate(prev, config.hypotheses)
     log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence)
     tables = compat.edge_tables(hyp, shape, limits, prev_angles, config.compat)
@@ -108,11 +115,11 @@ def device_step(
     nan = jnp.asarray(jnp.nan, jnp.float32)
     refined, cost_before, cost = jnp.asarray(False), nan, nan
     if config.refinement:
-        ref = refine.refine(chosen, prev, obs, shape, limits, intrinsics, config.refine)
+        ref = refine.refine(chosen, anchor, obs, shape, limits, intrinsics, config.refine)
         chosen, refined = ref.parts, ref.ran
         cost_before = jnp.where(ref.ran, ref.cost_before, nan)
         cost = jnp.where(ref.ran, ref.cost, nan)
-    parts = jax.tree.map(lambda new, old: jnp.where(no_data, old, new), chosen, prev)
+    parts = jax.tree.map(lambda new, old: jnp.where(no_data, old, new), chosen, anchor)
     best = jnp.where(no_data, config.hypotheses.previous_index, best)
     angles, valid = H.joint_angles(parts, shape)
     k = jnp.arange(H.N_PARTS)

@@ -66,8 +66,11 @@ class TrackerConfig:
     ``prediction``: constant-velocity motion model (beyond the thesis, which centres everything
     on the previous frame): the previous pose and the hand point are moved by ``prediction`` ×
     the palm's last displacement before the hypotheses are drawn around them (0 = the thesis;
-    1 = full constant velocity; in between, a damped prediction). A frame without data sets
-    the velocity to zero, and it is capped at ``MAX_MOVE_MM`` per frame (3 m/s at 30 frames/s).
+    1 = full constant velocity; in between, a damped prediction). The unmoved previous pose
+    stays the refinement's second start (``device_step``'s ``anchor``), so a prediction the data
+    do not confirm is dropped instead of feeding itself; a frame without data keeps that pose
+    and sets the velocity to zero; the velocity is capped at ``MAX_MOVE_MM`` per frame (3 m/s
+    at 30 frames/s).
     """
 
     step: StepConfig = StepConfig()
@@ -252,7 +255,7 @@ class Tracker:
         seg = self._segment(frame, prev.centre[0])
         t1 = time.perf_counter()
         dev = device_step(prev, state.angles, seg.observation, self.shape, self.limits,
-                          self.intrinsics, self.config.step)  # fmt: skip
+                          self.intrinsics, self.config.step, state.parts)  # fmt: skip
         out = jax.device_get(dev)
         t2 = time.perf_counter()
         centre, rotation = np.asarray(out.parts.centre), np.asarray(out.parts.rotation)

@@ -146,7 +146,7 @@ def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
     zero = dataclasses.replace(recording[1], depth_mm=np.zeros_like(recording[1].depth_mm))
     after, res = tracker.step(new, zero, position=1)
     assert "no_data" in res.flags and not np.asarray(after.velocity).any()
-    np.testing.assert_allclose(res.centre, seen["prev"], atol=1e-4)  # kept the prediction
+    np.testing.assert_allclose(res.centre, np.asarray(new.parts.centre), atol=1e-4)  # unmoved
     with pytest.raises(ValueError, match="prediction"):
         TrackerConfig(prediction=1.5)
 
