@@ -37,10 +37,11 @@ is fixed, so the step stays one jitted function) from the better (lower objectiv
 starts — the max-sum result and the previous frame's refined pose — so that a max-sum choice
 that jumped to a wrong configuration does not survive when the smooth continuation explains the
 data better. (Solving from both, vmapped, and keeping the better solution doubles the time and
-compiles in 38 s instead of 16 s on our 2-core machine.) Then each digit in turn is tried
-straightened (``open_angles``) and kept so where that lowers the objective: a finger that
-stays folded while the real one opens gets no gradient from the robust points term (its
-data lie beyond the loss's scale), and so it would stay folded (our ``flex`` sequence's thumb).
+compiles in 38 s instead of 16 s on our 2-core machine.) Optionally (``reopen``) each digit in turn
+is then tried straightened (``open_angles``) and kept so where that lowers the objective: a
+finger that stays folded while the real one opens gets no gradient from the robust points term
+(its data lie beyond the loss's scale), and so it would stay folded (our ``flex`` sequence's
+thumb).
 
 A frame without usable data (``obs.ok`` False) is not refined.
 """
@@ -78,7 +79,10 @@ class RefineConfig:
     ``*_sigma*`` the scale of each residual (its weight is 1/σ²); ``*_robust*`` the Geman–McClure
     scale c of a term, in units of its σ; ``from_previous`` start from the previous
     frame's refined pose when its objective is lower than the max-sum result's; ``reopen``
-    then try each digit straightened (``open_angles``) and keep it so where the objective falls.
+    then try each digit straightened (``open_angles``) and keep it so where the objective falls
+    (off by default: with ``--predict``, it helps the thumb that unfolds in ``flex``, frames
+    60–299 9.5 → 6.6 mm, but opens fingers that hold the ball in ``reach``, frames 130–179
+    12.4 → 39.2 mm).
     """
 
     steps: int = 8
@@ -92,7 +96,7 @@ class RefineConfig:
     temporal_rotation_sigma: float = float(np.deg2rad(20.0))
     temporal_angle_sigma: float = float(np.deg2rad(25.0))
     from_previous: bool = True
-    reopen: bool = True
+    reopen: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:
