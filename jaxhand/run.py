@@ -17,7 +17,7 @@ import numpy as np
 from jaxhand import hand as H
 from jaxhand.io import open_recording
 from jaxhand.results import ResultWriter
-from jaxhand.tracker import MAX_MOVE_MM, QUALITY_COLUMNS, HandState, Tracker, TrackerConfig
+from jaxhand.tracker import QUALITY_COLUMNS, HandState, Tracker, TrackerConfig, palm_velocity
 
 __all__ = ["Progress", "render_results", "shape_from_run", "track_recording"]
 
@@ -115,10 +115,9 @@ def track_recording(
         centres = np.load(Path(out) / ".parts_centre.npy", mmap_mode="r")
         palm = [np.asarray(state.parts.centre[0], np.float32)]  # palm before each position
         palm += [np.asarray(centres[i, 0], np.float32) for i in range(start)]
-        no_data = _flags(Path(out) / "quality.csv", start, "no_data")  # these zero it
+        no_data = _read_quality(Path(out) / "quality.csv")["no_data"]
         velocity = [np.zeros(3, np.float32)] + [
-            np.zeros(3, np.float32) if no_data[i - 1] else _capped(palm[i] - palm[i - 1])
-            for i in range(1, start + 1)
+            palm_velocity(palm[i], palm[i - 1], bool(no_data[i - 1])) for i in range(1, start + 1)
         ]
         for position in range(start):  # the hand point each frame had (tracker.step)
             hand_point = palm[position] + np.float32(config.prediction) * velocity[position]
@@ -159,22 +158,6 @@ def track_recording(
         )
         writer.close()
     return writer.run
-
-
-def _flags(path: Path, n: int, name: str) -> list[bool]:
-    """The flag column ``name`` of the first ``n`` frames of a quality.csv."""
-    with open(path, newline="") as f:
-        rows = [r for _, r in zip(range(n), csv.DictReader(f), strict=False)]
-    if len(rows) < n:
-        raise ValueError(f"{path}: {len(rows)} rows, the result has {n} frames")
-    return [r[name] not in ("", "0") for r in rows]
-
-
-def _capped(move: np.ndarray) -> np.ndarray:
-    """``Tracker.step``'s velocity cap, in float32 as on the device."""
-    move = np.asarray(move, np.float32)
-    norm = np.maximum(np.float32(np.linalg.norm(move)), np.float32(1e-6))
-    return move * np.minimum(np.float32(1.0), np.float32(MAX_MOVE_MM) / norm)
 
 
 def shape_from_run(run: dict) -> H.HandShape:
@@ -260,6 +243,7 @@ def _read_quality(path: Path) -> dict:
         "outlier_share": np.array(
             [float(r["outlier_share"]) if r["outlier_share"] else np.nan for r in rows]
         ),
+        "no_data": np.array([r["no_data"] not in ("", "0") for r in rows], bool),
     }
 
 

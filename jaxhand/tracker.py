@@ -29,10 +29,30 @@ from jaxhand.hypotheses import HypothesisConfig
 from jaxhand.segment import SegmentConfig, Segmenter
 from jaxhand.step import StepConfig, device_step
 
-__all__ = ["FrameResult", "HandState", "QUALITY_COLUMNS", "Tracker", "TrackerConfig"]
+__all__ = [
+    "FrameResult",
+    "HandState",
+    "MAX_MOVE_MM",
+    "QUALITY_COLUMNS",
+    "Tracker",
+    "TrackerConfig",
+    "palm_velocity",
+]
 
 MAX_MOVE_MM = 100.0
 """The largest palm displacement per frame the motion prediction extrapolates (mm)."""
+
+
+def palm_velocity(palm, previous_palm, no_data: bool) -> np.ndarray:
+    """The motion model's velocity after a frame (float32 (3,), mm per frame): the palm's
+    displacement, capped at ``MAX_MOVE_MM``, and zero after a frame without data (extrapolating
+    it would run away). Shared by ``Tracker.step`` and the resume of ``run.track_recording``."""
+    if no_data:
+        return np.zeros(3, np.float32)
+    move = np.asarray(palm, np.float32) - np.asarray(previous_palm, np.float32)
+    norm = max(float(np.linalg.norm(move)), 1e-6)
+    return move * np.float32(min(1.0, MAX_MOVE_MM / norm))
+
 
 QUALITY_COLUMNS = (
     "n_points",
@@ -305,10 +325,7 @@ class Tracker:
             quality=quality,
             flags=flags,
         )
-        # no extrapolation from a frame without data (it would run away), nor beyond 3 m/s
-        move = dev.parts.centre[0] - state.parts.centre[0]
-        move = move * jnp.minimum(1.0, MAX_MOVE_MM / jnp.maximum(jnp.linalg.norm(move), 1e-6))
-        velocity = jnp.where(no_data, 0.0, move)
+        velocity = palm_velocity(centre[0], state.parts.centre[0], no_data)
         return HandState(dev.parts, dev.angles, velocity), result  # stays on the device
 
     # ------------------------------------------------------------------ a recording

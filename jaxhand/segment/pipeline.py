@@ -297,7 +297,8 @@ class Segmenter:
         )  # fmt: skip
         region = prop.mask
         if skin_on and cfg.skin_near_hand:  # the hand's skin cut off from the seed's component
-            region = region | self._near(depth, skin, hp, 0.5 * cfg.max_hand_mm)
+            region = region | hand_pixels(depth, skin, intr, hand_point=hp,
+                                          max_hand_mm=cfg.max_hand_mm)  # fmt: skip
         images["region"] = region
         lap("region")
         if not region.any():
@@ -476,14 +477,6 @@ class Segmenter:
             return (0.0, 0.0)
         e1, e2 = self._offset_axes(g, v)
         return (float((palm - g) @ e1), float((palm - g) @ e2))
-
-    def _near(self, depth, mask, hp, radius_mm):
-        """The pixels of ``mask`` whose points lie within ``radius_mm`` of ``hp``."""
-        rows, cols, pts = region_points(depth, mask, self.intrinsics)
-        out = np.zeros(mask.shape, bool)
-        sel = np.linalg.norm(pts - np.asarray(hp, float), axis=1) < radius_mm
-        out[rows[sel], cols[sel]] = True
-        return out
 
     def _seed(self, depth, candidate, hp):
         """Pixel (row, col) of the candidate nearest the hand point's projection whose depth is
