@@ -170,23 +170,7 @@ def part_distance(points, parts: H.PartPoses, shape: H.HandShape):
 
 def model_depth(x, y, parts: H.PartPoses, shape: H.HandShape):
     """(P,) depth (mm) of the whole model along rays (x, y, 1) (P,), inf where it is missed."""
-    vv = x * x + y * y + 1.0
-    c = parts.centre[1:].reshape(5, 3, 3)
-    a = parts.axis[1:].reshape(5, 3, 3)
-    L, rho = shape.lengths[1:].reshape(5, 3), shape.radii[1:].reshape(5, 3)
-
-    def cyl(ci, ai, ri, li):
-        return R._cylinder(x, y, vv, ci, ai, ri, -0.5 * li, 0.5 * li)
-
-    def tip(ci, ai, ri, li):
-        return R._fingertip(x, y, vv, ci, ai, ri, li)
-
-    flat = lambda t: t.reshape(-1, *t.shape[2:])  # noqa: E731
-    d_cyl = jax.vmap(cyl)(flat(c[:, :2]), flat(a[:, :2]), flat(rho[:, :2]), flat(L[:, :2]))
-    d_tip = jax.vmap(tip)(c[:, 2], a[:, 2], rho[:, 2], L[:, 2])
-    L0 = shape.lengths[0]
-    d_palm = R._palm(x, y, vv, parts.centre[0], parts.rotation[0], shape.palm_axes, L0 / 2)
-    return jnp.minimum(jnp.minimum(jnp.min(d_cyl, 0), jnp.min(d_tip, 0)), d_palm)
+    return jnp.min(R.part_depths(x, y, parts, shape), axis=0)
 
 
 def axis_samples(parts: H.PartPoses, shape: H.HandShape):

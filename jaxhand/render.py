@@ -61,6 +61,7 @@ __all__ = [
     "projected_extent",
     "patch_rays",
     "patch_stride",
+    "part_depths",
     "ray_cylinder",
     "ray_fingertip",
     "ray_finger",
@@ -338,6 +339,31 @@ def palm_depth(plane, centre, rotation, axes, half_length):
     (``rotation[i][j]`` = R_ij; component-first like :func:`finger_depth`)."""
     x, y, vv = plane
     return _palm(x, y, vv, centre, rotation, axes, half_length)
+
+
+def part_depths(x, y, parts: H.PartPoses, shape: H.HandShape):
+    """(16, …) depth (mm) of each part of one pose along the rays (x, y, 1), inf where the part
+    is missed; ``x`` and ``y`` broadcast against each other (points (P,), or a separable patch
+    grid (1, K) and (K, 1) from :func:`patch_plane`). The whole model's depth is the minimum
+    over the parts; the argmin is the part seen at each pixel."""
+    vv = x * x + y * y + 1.0
+    c = parts.centre[1:].reshape(5, 3, 3)
+    a = parts.axis[1:].reshape(5, 3, 3)
+    L, rho = shape.lengths[1:].reshape(5, 3), shape.radii[1:].reshape(5, 3)
+
+    def cyl(ci, ai, ri, li):
+        return _cylinder(x, y, vv, ci, ai, ri, -0.5 * li, 0.5 * li)
+
+    def tip(ci, ai, ri, li):
+        return _fingertip(x, y, vv, ci, ai, ri, li)
+
+    d_cyl = jax.vmap(jax.vmap(cyl))(c[:, :2], a[:, :2], rho[:, :2], L[:, :2])  # (5, 2, …)
+    d_tip = jax.vmap(tip)(c[:, 2], a[:, 2], rho[:, 2], L[:, 2])  # (5, …)
+    fingers = jnp.concatenate([d_cyl, d_tip[:, None]], axis=1)  # (5, 3, …)
+    L0 = shape.lengths[0]
+    d_palm = _palm(x, y, vv, parts.centre[0], parts.rotation[0], shape.palm_axes, L0 / 2)
+    d_palm = jnp.broadcast_to(d_palm, fingers.shape[2:])
+    return jnp.concatenate([d_palm[None], fingers.reshape(15, *fingers.shape[2:])], axis=0)
 
 
 class PatchRender(eqx.Module):
