@@ -17,6 +17,18 @@ For one hypothesis the model patch M (``render``) is compared with the data patc
   ``occlusion_margin_mm`` in front of it; δ̄ is then the mean over the unoccluded model pixels
   and log φ = −α(δ̄/σ)², α the unoccluded share (so a wholly occluded hypothesis scores 0, the
   best possible: §5.3's "all hypotheses as likely", which also rewards hiding behind data).
+* optional (``self_occlusion=True``; beyond the thesis, after §5.3's "label occluded pixels"):
+  the pose the hypotheses are drawn around (``reference``, the previous frame's) is rendered
+  whole over the crop (``reference_occlusion``); where its part k lies more than
+  ``self_occlusion_margin_mm`` behind another part's surface F, a hypothesis of k whose pixel
+  has both F and the data that far in front of it is seen through the composite model:
+  δ = |F − D| there (the depth a z-buffer of the hand would show). Without it the thesis's δ̄
+  charges a part for the fingers in front of it (at the ground truth of ``abduction`` 10–23 %
+  of the palm's, proximal and middle phalanges' pixels, 2–4 mm of their δ̄), so max-sum moves
+  every part towards the camera (``benchmarks/bench_one_step.py``). Hiding is not rewarded
+  beyond the reference's own hidden pixels: elsewhere δ = |M − D| as before (a rule from the
+  data alone, or with F taken wherever any part is in front, let fingers fold away behind
+  each other in our runs).
 
 A hypothesis whose patch has no model pixel at all (behind the camera, degenerate) gets
 δ̄ = ``empty_delta_mm`` (default 50 mm, log φ ≈ −312): finite, and as bad as a model lying far
@@ -64,6 +76,7 @@ __all__ = [
     "log_evidence",
     "log_evidence_factored",
     "pose_log_evidence",
+    "reference_occlusion",
 ]
 
 
@@ -106,6 +119,8 @@ class EvidenceConfig:
     tip_inlier_mm: float = 10.0
     occlusion: bool = False
     occlusion_margin_mm: float = 20.0
+    self_occlusion: bool = False
+    self_occlusion_margin_mm: float = 5.0
     empty_delta_mm: float = 50.0
     normalize: bool = True
 
@@ -116,6 +131,9 @@ class EvidenceConfig:
             raise ValueError("patch sizes and max_stride must be positive")
         if not (self.sigma > 0 and self.sigma_tip > 0):
             raise ValueError("sigma and sigma_tip must be positive")
+        if self.occlusion and self.self_occlusion:
+            raise ValueError("occlusion (§5.3 by the data alone) and self_occlusion (by the "
+                             "reference pose) are alternatives; choose one")  # fmt: skip
 
     @classmethod
     def for_distance(
@@ -157,21 +175,38 @@ class FactoredEvidence(eqx.Module):
 
 
 class _Frame(eqx.Module):
-    """Per-frame lookup table: (S·S, 4) [depth, nearest row, nearest col, nearest depth]."""
+    """Per-frame lookup table: (S·S, 4) [depth, nearest row, nearest col, nearest depth], with
+    a reference pose (S·S, 6): + [front depth, hidden-part bits] (``reference_occlusion``)."""
 
     table: jax.Array
     origin: jax.Array
     size: int = eqx.field(static=True)
 
 
-def _frame(obs: HandObservation) -> _Frame:
+def reference_occlusion(reference: H.PartPoses, shape: H.HandShape, origin, size: int,
+                        intr: Intrinsics, margin_mm: float):  # fmt: skip
+    """(front depth, hidden parts), each (S, S), of the pose ``reference`` rendered over the
+    crop: the nearest part surface at each pixel (inf: none) and, as a bit mask (bit k for part
+    k, stored exactly in float32), the parts that the reference hits there more than
+    ``margin_mm`` behind that front surface, i.e. the pixels where part k is hidden by others."""
+    rows = jnp.arange(size, dtype=jnp.int32)
+    x, y, _ = R.patch_plane(rows, rows, origin, intr)
+    d = R.part_depths(x, y, jax.lax.stop_gradient(reference), shape)  # (16, S, S)
+    front = jnp.min(d, axis=0)
+    hidden = jnp.isfinite(d) & (d > front[None] + margin_mm)
+    bits = (2.0 ** jnp.arange(H.N_PARTS, dtype=jnp.float32))[:, None, None]
+    return front, jnp.sum(jnp.where(hidden, bits, 0.0), axis=0)
+
+
+def _frame(obs: HandObservation, reference=None, shape=None, intr=None, margin_mm=0.0):
     S = obs.depth.shape[0]
     near = obs.nearest.astype(jnp.int32)
     near_depth = obs.depth[near[..., 0], near[..., 1]]
-    table = jnp.stack(
-        [obs.depth, near[..., 0].astype(jnp.float32), near[..., 1].astype(jnp.float32), near_depth],
-        axis=-1,
-    ).reshape(S * S, 4)
+    cols = [obs.depth, near[..., 0].astype(jnp.float32), near[..., 1].astype(jnp.float32),
+            near_depth]  # fmt: skip
+    if reference is not None:
+        cols += list(reference_occlusion(reference, shape, obs.origin, S, intr, margin_mm))
+    table = jnp.stack(cols, axis=-1).reshape(S * S, len(cols))
     return _Frame(table.astype(jnp.float32), obs.origin, S)
 
 
@@ -182,10 +217,12 @@ class _DataPatch(eqx.Module):
     near_px2: jax.Array  # squared pixel distance to the nearest data pixel
     near_depth: jax.Array  # depth of that pixel
     plane: tuple  # render.patch_plane: x (1, K), y (K, 1), |v|² (K, K)
+    occluder: jax.Array | None  # reference's front surface where it hides this part, else inf
 
 
-def _data_patch(centre, stride, size: int, frame: _Frame, intr: Intrinsics) -> _DataPatch:
-    """Data patch around the projection of ``centre`` (3,) mm."""
+def _data_patch(centre, stride, size: int, frame: _Frame, intr: Intrinsics, part=None):
+    """Data patch around the projection of ``centre`` (3,) mm (of part index ``part``, which
+    selects the occluders when the frame has a reference pose)."""
     rows, cols = R.patch_grid(centre, stride, size, frame.origin, intr)
     S = frame.size
     r, c = rows[:, None], cols[None, :]
@@ -194,7 +231,12 @@ def _data_patch(centre, stride, size: int, frame: _Frame, intr: Intrinsics) -> _
     v = frame.table[idx]
     depth = jnp.where(inside, v[..., 0], 0.0)
     px2 = (r - v[..., 1]) ** 2 + (c - v[..., 2]) ** 2
-    return _DataPatch(depth, px2, v[..., 3], R.patch_plane(rows, cols, frame.origin, intr))
+    occluder = None
+    if frame.table.shape[1] == 6:
+        hidden = jnp.floor(v[..., 5] / 2.0**part) % 2.0 > 0.5
+        occluder = jnp.where(inside & hidden, v[..., 4], jnp.inf)
+    plane = R.patch_plane(rows, cols, frame.origin, intr)
+    return _DataPatch(depth, px2, v[..., 3], plane, occluder)
 
 
 # ----------------------------------------------------------------------------- one hypothesis
@@ -210,9 +252,16 @@ def _terms(M, data: _DataPatch, w: float, cfg: EvidenceConfig):
     near2 = data.near_px2 + w * (Mz - data.near_depth) ** 2
     near = jnp.sqrt(jnp.where(near2 > 1e-12, near2, 1e-12))
     delta = jnp.where(has, direct, near)
-    if not cfg.occlusion:
+    if cfg.self_occlusion:
+        m = cfg.self_occlusion_margin_mm
+        occ = has & (data.depth < Mz - m) & (data.occluder < Mz - m)
+        O = jnp.where(occ, data.occluder, 0.0)
+        delta = jnp.where(occ, jnp.abs(O - data.depth), delta)
         return jnp.where(hit, delta, 0.0), hit.astype(jnp.float32)
-    use = hit & ~(has & (data.depth < Mz - cfg.occlusion_margin_mm))
+    if cfg.occlusion:
+        use = hit & ~(has & (data.depth < Mz - cfg.occlusion_margin_mm))
+    else:
+        return jnp.where(hit, delta, 0.0), hit.astype(jnp.float32)
     return jnp.where(use, delta, 0.0), hit.astype(jnp.float32), use.astype(jnp.float32)
 
 
@@ -258,18 +307,20 @@ def _finger_one(centre, axis, radius, length, data: _DataPatch, cfg: EvidenceCon
     return _log_phi(sums, n_inl / jnp.maximum(n_ext, 1.0), cfg)
 
 
-def _finger_group(centres, axes, radii, lengths, strides, frame, intr, cfg, size: int, tip: bool):
+def _finger_group(centres, axes, radii, lengths, strides, parts, frame, intr, cfg, size: int,
+                  tip: bool):  # fmt: skip
     """(G, D, P) log φ of a group of finger parts with one patch side (all distal or none)."""
 
-    def one_part(c_dp, a_d, radius, length, stride):
+    def one_part(c_dp, a_d, radius, length, stride, k):
         def one_position(c_d):
-            data = _data_patch(c_d[0], stride, size, frame, intr)
+            data = _data_patch(c_d[0], stride, size, frame, intr, k)
             per_d = jax.vmap(lambda c, a: _finger_one(c, a, radius, length, data, cfg, tip))
             return per_d(c_d, a_d)  # (D,)
 
         return jax.vmap(one_position, in_axes=1, out_axes=1)(c_dp)  # (D, P)
 
-    return jax.vmap(one_part)(centres, axes, radii, lengths, strides)
+    index = jnp.asarray(parts, jnp.float32)
+    return jax.vmap(one_part)(centres, axes, radii, lengths, strides, index)
 
 
 def _palm(centre_dp, rot_dt, shape: H.HandShape, stride, frame, intr, cfg):
@@ -277,7 +328,7 @@ def _palm(centre_dp, rot_dt, shape: H.HandShape, stride, frame, intr, cfg):
     axes, half = shape.palm_axes, 0.5 * shape.lengths[0]
 
     def one_position(c_d):
-        data = _data_patch(c_d[0], stride, cfg.palm_patch, frame, intr)
+        data = _data_patch(c_d[0], stride, cfg.palm_patch, frame, intr, 0.0)
 
         def one(c, Rm):
             M = R.palm_depth(data.plane, c, Rm, axes, half)
@@ -308,9 +359,12 @@ def log_evidence_factored(
     shape: H.HandShape,
     intrinsics: Intrinsics,
     cfg: EvidenceConfig = EvidenceConfig(),
+    reference: H.PartPoses | None = None,
 ) -> FactoredEvidence:
-    """log Φ at factored shape: fingers (15, D, P), palm (D, T, P) (module doc)."""
-    frame = _frame(obs)
+    """log Φ at factored shape: fingers (15, D, P), palm (D, T, P) (module doc). ``reference``:
+    the pose whose parts occlude each other, required with ``cfg.self_occlusion``."""
+    frame = _frame(obs, _reference(reference, cfg), shape, intrinsics,
+                   cfg.self_occlusion_margin_mm)  # fmt: skip
     bound = R.bound_radius(shape, cfg.tip_extension_mm)
     z_prev = hyp.centre[:, 0, 0, 2]
     fingers = jnp.zeros((15, hyp.D, hyp.P), jnp.float32)
@@ -319,7 +373,7 @@ def log_evidence_factored(
         strides = R.patch_stride(z, b, size, intrinsics, cfg.max_stride)
         g = _finger_group(
             hyp.centre[parts], hyp.direction[parts], shape.radii[parts], shape.lengths[parts],
-            strides, frame, intrinsics, cfg, size, tip,
+            strides, parts, frame, intrinsics, cfg, size, tip,
         )  # fmt: skip
         fingers = fingers.at[parts - 1].set(g.astype(jnp.float32))
     stride = R.patch_stride(z_prev[0], bound[0], cfg.palm_patch, intrinsics, cfg.max_stride)
@@ -340,10 +394,21 @@ def log_evidence(
     shape: H.HandShape,
     intrinsics: Intrinsics,
     cfg: EvidenceConfig = EvidenceConfig(),
+    reference: H.PartPoses | None = None,
 ) -> jax.Array:
     """(16, N) float32 log Φ of every hypothesis, n = (d·T + t)·P + p (eqs. 2.12–2.13, §2.6.4);
-    max-normalised to 0 per part unless ``cfg.normalize`` is False."""
-    return log_evidence_factored(hyp, obs, shape, intrinsics, cfg).full()
+    max-normalised to 0 per part unless ``cfg.normalize`` is False. ``reference``: the pose
+    that labels self-occluded pixels (``cfg.self_occlusion``; the tracker passes the pose the
+    hypotheses are drawn around)."""
+    return log_evidence_factored(hyp, obs, shape, intrinsics, cfg, reference).full()
+
+
+def _reference(reference, cfg: EvidenceConfig):
+    if not cfg.self_occlusion:
+        return None
+    if reference is None:
+        raise ValueError("EvidenceConfig(self_occlusion=True) needs the reference pose")
+    return reference
 
 
 @functools.partial(jax.jit, static_argnames=("intrinsics", "cfg"))
@@ -353,7 +418,7 @@ def _pose_log_evidence(parts, obs, shape, intrinsics, cfg):
         rotation=parts.rotation[:, None, None],
         centre=parts.centre[:, None, None, :],
     )
-    return log_evidence(hyp, obs, shape, intrinsics, cfg)[:, 0]
+    return log_evidence(hyp, obs, shape, intrinsics, cfg, parts)[:, 0]
 
 
 def pose_log_evidence(
@@ -364,6 +429,7 @@ def pose_log_evidence(
     cfg: EvidenceConfig = EvidenceConfig(),
 ) -> jax.Array:
     """(16,) raw log φ of one pose per part (not normalised): the differentiable evidence for
-    continuous refinement; the patch placement and stride follow the pose (no gradient)."""
+    continuous refinement; the patch placement and stride follow the pose (no gradient), and
+    with ``cfg.self_occlusion`` the pose's own parts label the occluded pixels (no gradient)."""
     raw = dataclasses.replace(cfg, normalize=False)
     return _pose_log_evidence(parts, obs, shape, intrinsics, raw)

@@ -100,7 +100,7 @@ def device_step(
     Default: ``prev``."""
     anchor = prev if anchor is None else anchor
     hyp = hypotheses.generate(prev, config.hypotheses)
-    log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence)
+    log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence, prev)
     tables = compat.edge_tables(hyp, shape, limits, prev_angles, config.compat)
     result = belief.max_sum(log_phi, tables)
     best = result.best

@@ -72,12 +72,15 @@ _factored = jax.jit(E.log_evidence_factored, static_argnames=("intrinsics", "cfg
 # ----------------------------------------------------------------------------- NumPy reference
 
 
-def np_log_phi(k, centre, Rm, obs, cfg: E.EvidenceConfig, margin=40):
+def np_log_phi(k, centre, Rm, obs, cfg: E.EvidenceConfig, margin=40, reference=None):
     """Eqs. 2.12–2.13 (+ §2.6.4) over the whole crop and a ``margin`` around it, written directly
     from the thesis: the model patch M of every pixel, δ = |M − D| where D has data, else the
     distance to the nearest data pixel (m, n) of ``obs.nearest``, the mean of δ over {M ≠ 0};
     tips: ε over the extension. Outside the crop there is no data, and the nearest data pixel
-    is that of the closest crop pixel (the documented rule)."""
+    is that of the closest crop pixel (the documented rule). With ``cfg.self_occlusion`` the
+    part-pose ``reference`` is rendered part by part: where its part k lies more than the margin
+    behind its front surface F, and F and the data both lie that far in front of M, the
+    composite depth is F and δ = |F − D|."""
     D0 = np.asarray(obs.depth, np.float64)
     S = D0.shape[0]
     g = np.arange(-margin, S + margin)
@@ -99,6 +102,18 @@ def np_log_phi(k, centre, Rm, obs, cfg: E.EvidenceConfig, margin=40):
     with np.errstate(invalid="ignore"):
         nearest = np.sqrt((ii - m) ** 2 + (jj - n) ** 2 + w * (M - D0[m, n]) ** 2)
         delta = np.where(D > 0, np.abs(M - D), nearest)
+    hidden_px = 0
+    if cfg.self_occlusion:
+        C, Rr = np.asarray(reference.centre, np.float64), np.asarray(reference.rotation, np.float64)
+        ref = np.stack([np_render_part(j, C[j], Rr[j], SHAPE, v).reshape(ii.shape)
+                        for j in range(16)])  # fmt: skip
+        front = ref.min(axis=0)
+        mm = cfg.self_occlusion_margin_mm
+        with np.errstate(invalid="ignore"):
+            hidden = np.isfinite(ref[k]) & (ref[k] > front + mm)
+            occ = model & hidden & (front < M - mm) & (D > 0) & (D < M - mm)
+        delta = np.where(occ, np.abs(front - D), delta)
+        hidden_px = int(occ.sum())
     n_model = model.sum()
     mean = delta[use].mean() if use.sum() else (cfg.empty_delta_mm if not n_model else 0.0)
     alpha = use.sum() / n_model if n_model else 1.0
@@ -110,7 +125,8 @@ def np_log_phi(k, centre, Rm, obs, cfg: E.EvidenceConfig, margin=40):
         with np.errstate(invalid="ignore"):
             inl = ext & (D > 0) & (np.abs(Me - D) < cfg.tip_inlier_mm)
         eps = inl.sum() / max(ext.sum(), 1)
-    stats = dict(n_model=n_model, n_nearest=int((model & (D == 0)).sum()), eps=eps, alpha=alpha)
+    stats = dict(n_model=n_model, n_nearest=int((model & (D == 0)).sum()), eps=eps, alpha=alpha,
+                 hidden=hidden_px)  # fmt: skip
     return -alpha * (mean / cfg.sigma) ** 2 - (eps / cfg.sigma_tip) ** 2, stats
 
 
@@ -177,6 +193,47 @@ def test_occlusion_option_vs_numpy(hyp):
     # the true pose of the covered part scores far better with the option than without
     assert le[5, n] > plain[5, n] + 10
     np.testing.assert_allclose(le[13, n], plain[13, n], atol=1e-5)
+
+
+def test_self_occlusion_vs_numpy():
+    """Self-occlusion labelled by a reference pose: with the thumb's distal part lying 30 mm in
+    front of the palm, on data rendered from that whole pose, (1) the evidence equals the NumPy
+    reference for hypotheses of every part; (2) the palm's true pose, partly hidden, is no longer
+    charged for the thumb in front of it (the thesis's evidence charges it ~|30 mm| per hidden
+    pixel) and scores best among its hypotheses; (3) parts that nothing hides are unchanged."""
+    centre = np.array(PARTS.centre)
+    centre[3] = centre[0] + [5.0, 10.0, -30.0]  # the thumb tip over the palm, towards the camera
+    ref = H.PartPoses(jnp.asarray(centre), PARTS.rotation)
+    obs = noisy_observation(render_image(ref), seed=7)
+    h = hy.generate(ref, HCFG)
+    so = dataclasses.replace(RAW, self_occlusion=True)
+    le = np.asarray(_evidence(h, obs, SHAPE, intrinsics=KINECT_V1, cfg=so, reference=ref))
+    plain = np.asarray(_evidence(h, obs, SHAPE, intrinsics=KINECT_V1, cfg=RAW))
+    fc, fr = np.asarray(h.flat_centre(), np.float64), np.asarray(h.flat_rotation(), np.float64)
+    n0 = HCFG.previous_index
+    rng = np.random.default_rng(4)
+    hidden = {}
+    for k in range(16):
+        for n in [n0, *rng.choice(HCFG.n, 2, replace=False)]:
+            want, stats = np_log_phi(k, fc[k, n], fr[k, n], obs, so, reference=ref)
+            hidden[k] = hidden.get(k, 0) + stats["hidden"]
+            np.testing.assert_allclose(le[k, n], want, rtol=2e-3, atol=2e-3, err_msg=f"{k} {n}")
+    assert hidden[0] > 20  # the palm's pixels under the thumb tip took the composite branch
+    assert le[0, n0] > plain[0, n0] + 5
+    assert le[0, n0] >= le[0].max() - 1e-6
+    # parts the reference hides nowhere (by its own render) are unchanged
+    _, bits = E.reference_occlusion(ref, SHAPE, obs.origin, obs.crop_size, KINECT_V1,
+                                    so.self_occlusion_margin_mm)  # fmt: skip
+    bits = np.asarray(bits).astype(np.int64)
+    free = [k for k in range(16) if not np.any((bits >> k) & 1)]
+    assert len(free) >= 8 and 0 not in free
+    for k in free:
+        assert hidden[k] == 0
+        np.testing.assert_allclose(le[k], plain[k], atol=1e-5, err_msg=str(k))
+    with pytest.raises(ValueError, match="reference"):
+        E.log_evidence(h, obs, SHAPE, KINECT_V1, so)
+    with pytest.raises(ValueError, match="alternatives"):
+        E.EvidenceConfig(occlusion=True, self_occlusion=True)
 
 
 def test_twist_sharing_and_factored_shape(hand_obs, hyp):
