@@ -2,6 +2,7 @@
 truth?
 
     .venv/bin/python benchmarks/bench_one_step.py REC [--frames 1,5,20,60] [--hypotheses 20,5,81]
+        [--self-occlusion MM]
 
 For each frame k of a synthetic recording ``REC`` (``jaxhand synth``), the previous pose is the
 tracker's model fitted to the ground-truth keypoints of frame k − 1 (``fit.fit_keypoints``, the
@@ -12,12 +13,15 @@ from frame k's truth at these speeds) and ``nearest`` (per part the hypothesis w
 lie nearest frame k's fitted truth) — the joint objective Σ log Φ + Σ log ψ (eq. 2.7), the
 evidence alone Σ log Φ, and the mean keypoint error against frame k's ground truth. When
 ``previous`` has the lower objective but the smaller error, the drift of the thesis's tracker
-comes from its objective, not from its search.
+comes from its objective, not from its search. ``--self-occlusion MM`` runs the same with the
+evidence's self-occlusion labelling (``EvidenceConfig.self_occlusion``, reference = the previous
+pose).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import jax
@@ -35,6 +39,13 @@ def main() -> None:
     ap.add_argument("recording", type=Path)
     ap.add_argument("--frames", default="1,5,20,60")
     ap.add_argument("--hypotheses", default="20,5,81", metavar="D,T,P")
+    ap.add_argument(
+        "--self-occlusion",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="label self-occluded pixels from the previous pose (margin in mm)",
+    )
     args = ap.parse_args()
     frames = sorted({int(x) for x in args.frames.split(",")})
     if frames[0] < 1:
@@ -44,7 +55,12 @@ def main() -> None:
     gt = rec.groundtruth_keypoints()
     if gt is None:
         ap.error(f"{args.recording} has no groundtruth/keypoints.npy")
-    tracker = Tracker(TrackerConfig.with_hypotheses(d, t, p))
+    config = TrackerConfig.with_hypotheses(d, t, p)
+    if args.self_occlusion is not None:
+        ev = dataclasses.replace(config.step.evidence, self_occlusion=True,
+                                 self_occlusion_margin_mm=args.self_occlusion)  # fmt: skip
+        config = dataclasses.replace(config, step=dataclasses.replace(config.step, evidence=ev))
+    tracker = Tracker(config)
     start = tracker.prepare(rec)
     shape, limits, intr, cfg = tracker.shape, tracker.limits, tracker.intrinsics, tracker.config
     step = cfg.step
@@ -57,7 +73,7 @@ def main() -> None:
     def analyse(prev, obs, target):
         prev_angles, _ = H.joint_angles(prev, shape)
         hyp = hypotheses.generate(prev, step.hypotheses)
-        log_phi = evidence.log_evidence(hyp, obs, shape, intr, step.evidence)
+        log_phi = evidence.log_evidence(hyp, obs, shape, intr, step.evidence, prev)
         tables = compat.edge_tables(hyp, shape, limits, prev_angles, step.compat)
         chosen = belief.max_sum(log_phi, tables).best
         half = (shape.lengths / 2)[:, None, None]

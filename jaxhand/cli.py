@@ -74,6 +74,11 @@ def _tracker_config(args: argparse.Namespace):
         config = dataclasses.replace(config, step=dataclasses.replace(config.step, refinement=True))
     if args.predict is not None:
         config = dataclasses.replace(config, prediction=args.predict)
+    if args.self_occlusion is not None:
+        ev = dataclasses.replace(
+            config.step.evidence, self_occlusion=True, self_occlusion_margin_mm=args.self_occlusion
+        )
+        config = dataclasses.replace(config, step=dataclasses.replace(config.step, evidence=ev))
     return config
 
 
@@ -154,6 +159,16 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
         metavar="FACTOR",
         help="constant-velocity prediction of the hand's position (FACTOR in [0, 1] damps it; "
         "alone: 1)",
+    )
+    p.add_argument(
+        "--self-occlusion",
+        type=float,
+        nargs="?",
+        const=5.0,
+        default=None,
+        metavar="MM",
+        help="leave out of a part's evidence the pixels where another part of the previous pose "
+        "and the data both lie more than MM in front of it (§5.3; alone: 5)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -29,3 +29,21 @@ def test_entry_point_help():
         [sys.executable, "-m", "jaxhand.cli", "--help"], capture_output=True, text=True, check=True
     ).stdout
     assert "info" in out
+
+
+def test_tracking_switches_build_the_configuration():
+    """The track command's switches map onto the configuration; none of them is on by default
+    (the thesis's configuration)."""
+    from jaxhand.cli import _tracker_config, build_parser
+    from jaxhand.tracker import TrackerConfig
+
+    parse = build_parser().parse_args
+    plain = _tracker_config(parse(["track", "REC", "--out", "OUT"]))
+    assert plain == TrackerConfig()
+    args = ["track", "REC", "--out", "OUT", "--hypotheses", "4,1,9", "--refine", "--predict"]
+    cfg = _tracker_config(parse([*args, "--self-occlusion"]))
+    assert cfg.step.hypotheses.n == 36 and cfg.step.refinement and cfg.prediction == 1.0
+    assert cfg.step.evidence.self_occlusion and cfg.step.evidence.self_occlusion_margin_mm == 5.0
+    cfg = _tracker_config(parse([*args, "--self-occlusion", "8"]))
+    assert cfg.step.evidence.self_occlusion_margin_mm == 8.0
+    assert not cfg.step.evidence.occlusion
