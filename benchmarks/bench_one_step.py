@@ -21,7 +21,6 @@ pose).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import jax
@@ -57,9 +56,7 @@ def main() -> None:
         ap.error(f"{args.recording} has no groundtruth/keypoints.npy")
     config = TrackerConfig.with_hypotheses(d, t, p)
     if args.self_occlusion is not None:
-        ev = dataclasses.replace(config.step.evidence, self_occlusion=True,
-                                 self_occlusion_margin_mm=args.self_occlusion)  # fmt: skip
-        config = dataclasses.replace(config, step=dataclasses.replace(config.step, evidence=ev))
+        config = config.with_self_occlusion(args.self_occlusion)
     tracker = Tracker(config)
     start = tracker.prepare(rec)
     shape, limits, intr, cfg = tracker.shape, tracker.limits, tracker.intrinsics, tracker.config

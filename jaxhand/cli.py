@@ -75,10 +75,7 @@ def _tracker_config(args: argparse.Namespace):
     if args.predict is not None:
         config = dataclasses.replace(config, prediction=args.predict)
     if args.self_occlusion is not None:
-        ev = dataclasses.replace(
-            config.step.evidence, self_occlusion=True, self_occlusion_margin_mm=args.self_occlusion
-        )
-        config = dataclasses.replace(config, step=dataclasses.replace(config.step, evidence=ev))
+        config = config.with_self_occlusion(args.self_occlusion)
     return config
 
 
@@ -167,8 +164,8 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
         const=5.0,
         default=None,
         metavar="MM",
-        help="leave out of a part's evidence the pixels where another part of the previous pose "
-        "and the data both lie more than MM in front of it (§5.3; alone: 5)",
+        help="where the previous pose hides a part behind another by more than MM, compare its "
+        "hypotheses there with the composite depth (EvidenceConfig.self_occlusion; alone: 5)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -181,6 +181,7 @@ class _Frame(eqx.Module):
     table: jax.Array
     origin: jax.Array
     size: int = eqx.field(static=True)
+    occlusion: bool = eqx.field(static=True, default=False)
 
 
 def reference_occlusion(reference: H.PartPoses, shape: H.HandShape, origin, size: int,
@@ -207,7 +208,7 @@ def _frame(obs: HandObservation, reference=None, shape=None, intr=None, margin_m
     if reference is not None:
         cols += list(reference_occlusion(reference, shape, obs.origin, S, intr, margin_mm))
     table = jnp.stack(cols, axis=-1).reshape(S * S, len(cols))
-    return _Frame(table.astype(jnp.float32), obs.origin, S)
+    return _Frame(table.astype(jnp.float32), obs.origin, S, reference is not None)
 
 
 class _DataPatch(eqx.Module):
@@ -232,7 +233,7 @@ def _data_patch(centre, stride, size: int, frame: _Frame, intr: Intrinsics, part
     depth = jnp.where(inside, v[..., 0], 0.0)
     px2 = (r - v[..., 1]) ** 2 + (c - v[..., 2]) ** 2
     occluder = None
-    if frame.table.shape[1] == 6:
+    if frame.occlusion:
         hidden = jnp.floor(v[..., 5] / 2.0**part) % 2.0 > 0.5
         occluder = jnp.where(inside & hidden, v[..., 4], jnp.inf)
     plane = R.patch_plane(rows, cols, frame.origin, intr)

@@ -116,6 +116,14 @@ class TrackerConfig:
         step = dataclasses.replace(kwargs.pop("step", StepConfig()), hypotheses=hyp)
         return cls(step=step, **kwargs)
 
+    def with_self_occlusion(self, margin_mm: float | None = None) -> TrackerConfig:
+        """This configuration with the evidence's self-occlusion labelling on
+        (``EvidenceConfig.self_occlusion``; ``margin_mm`` None keeps its margin)."""
+        ev = self.step.evidence
+        margin = ev.self_occlusion_margin_mm if margin_mm is None else float(margin_mm)
+        ev = dataclasses.replace(ev, self_occlusion=True, self_occlusion_margin_mm=margin)
+        return dataclasses.replace(self, step=dataclasses.replace(self.step, evidence=ev))
+
     def to_dict(self) -> dict:
         return _asdict(self)
 
