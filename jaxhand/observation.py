@@ -6,6 +6,10 @@ step needs them as arrays of a shape fixed by the configuration, so we cut a squ
 
 * ``depth`` (S, S) float32 mm: observed depth at hand pixels, 0 elsewhere (the data patch D of
   §2.6.3 is read from it);
+* ``scene`` (S, S) float32 mm: observed depth at every pixel of the crop (0 where the sensor
+  has none) — the hand and whatever else is there (a held object, the table, the body), so
+  that a kernel can tell a pixel where something lies in front of a model part (the part may
+  be hidden there) from one where the scene lies behind it (the part would be seen);
 * ``nearest`` (S, S, 2) int32: (row, col) in the crop of the nearest hand pixel — itself where
   the pixel is a hand pixel — the lookup eq. 2.12 needs where the model has depth and the data
   has none;
@@ -39,6 +43,7 @@ class HandObservation(eqx.Module):
     """One frame's hand data in fixed-size arrays (module doc)."""
 
     depth: jax.Array
+    scene: jax.Array
     nearest: jax.Array
     origin: jax.Array
     hand_point: jax.Array
@@ -86,7 +91,9 @@ def make_observation(
     """Cut the fixed-size observation from a full depth image (H, W) in mm and a hand mask.
 
     The crop is centred on the projection of ``hand_point`` (3,) mm and clipped to the image.
-    Frames with fewer than ``min_points`` hand pixels inside the crop get ``ok = False``.
+    ``scene`` is cut from ``depth_mm`` itself, so pass the sensor's depth (the table plane
+    removed does no harm: it lies behind the hand). Frames with fewer than ``min_points`` hand
+    pixels inside the crop get ``ok = False``.
     """
     depth_mm = np.asarray(depth_mm, np.float32)
     mask = np.asarray(hand_mask, bool) & (depth_mm > 0)
@@ -98,16 +105,18 @@ def make_observation(
         uv = np.array([W / 2, H / 2])
     u0 = int(np.clip(round(uv[0]) - S // 2, 0, max(W - S, 0)))
     v0 = int(np.clip(round(uv[1]) - S // 2, 0, max(H - S, 0)))
-    crop = np.zeros((S, S), np.float32)
+    scene = np.zeros((S, S), np.float32)
     m = np.zeros((S, S), bool)
     hh, ww = min(S, H - v0), min(S, W - u0)
-    crop[:hh, :ww] = depth_mm[v0 : v0 + hh, u0 : u0 + ww]
+    scene[:hh, :ww] = depth_mm[v0 : v0 + hh, u0 : u0 + ww]
+    scene = np.where(np.isfinite(scene) & (scene > 0), scene, 0.0).astype(np.float32)
     m[:hh, :ww] = mask[v0 : v0 + hh, u0 : u0 + ww]
-    crop = np.where(m, crop, 0.0).astype(np.float32)
+    crop = np.where(m, scene, 0.0).astype(np.float32)
     n = int(m.sum())
     arm_arr = np.full((3, 3), np.nan, np.float32) if arm is None else np.asarray(arm, np.float32)
     return HandObservation(
         depth=jnp.asarray(crop),
+        scene=jnp.asarray(scene),
         nearest=jnp.asarray(_nearest_map(m)),
         origin=jnp.asarray([u0, v0], jnp.int32),
         hand_point=jnp.asarray(hp, jnp.float32),

@@ -21,12 +21,20 @@ mis-segmented pixel cannot drag the hand):
   to the model's analytic surfaces: the signed distance to the nearest of the 16 parts
   (cylinders, capped fingertips, the truncated palm ellipsoid), scale ``point_sigma_mm``;
 * **depth** — at the same pixels, the depth the model renders (ray–quadric, ``render``; the
-  nearest of the 16 parts) against the observed depth, where the model is hit;
+  nearest of the 16 parts) against the observed depth, where the model is hit. One-sided in
+  its bound: where the model lies in front of the data (the sensor sees through it) the robust
+  scale is ``robust``; where the data lie in front of the model (something may hide it there:
+  a finger the model renders a little too thin, a held object's edge labelled skin) it is the
+  smaller ``occluded_robust``, so that a few such pixels cannot push a part away;
 * **silhouette** — points along every part's axis, projected into the image, must lie on the
   hand's silhouette: their distance (px, converted to mm at their depth) to the nearest hand
-  pixel, from ``HandObservation.nearest``, bilinearly interpolated so that it has a gradient;
-  hidden parts still project onto the hand, so this term holds occluded fingers without pulling
-  them onto visible pixels (outside the observation's crop nothing is known and the term is 0);
+  pixel, from ``HandObservation.nearest``, bilinearly interpolated so that it has a gradient.
+  A part hidden by the hand still projects onto the hand, so this term holds occluded fingers
+  without pulling them onto visible pixels; a point whose pixel shows something else more than
+  ``occluder_margin_mm`` in front of it (``HandObservation.scene``: a held ball, the other
+  hand) may be hidden by it and is not charged — without that rule the silhouette drags a
+  thumb hidden behind a ball onto the visible fingers (``reach``, frames 95–135). Outside the
+  observation's crop nothing is known and the term is 0;
 * **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
 * **temporal** — wrist position, palm rotation and free angles against the previous frame's.
 
@@ -36,7 +44,11 @@ distances use smoothed norms). The solver runs ``steps`` iterations (``throw=Fal
 is fixed, so the step stays one jitted function) from the better (lower objective) of two
 starts — the max-sum result and the previous frame's refined pose — so that a max-sum choice
 that jumped to a wrong configuration does not survive when the smooth continuation explains the
-data better. (Solving from both, vmapped, and keeping the better solution doubles the time and
+data better. Then (``digit_starts``) each digit in turn takes its angles from the other start
+where that lowers the objective: max-sum often gets the hand right and one finger wrong (a
+finger folded onto its neighbour's data), the previous pose the finger right and the hand a
+little off, and LM cannot walk a finger out of a fold (the robust points term gives it no
+gradient). (Solving from both, vmapped, and keeping the better solution doubles the time and
 compiles in 38 s instead of 16 s on our 2-core machine.) Optionally (``reopen``) each digit in turn
 is then tried straightened (``open_angles``) and kept so where that lowers the objective: a
 finger that stays folded while the real one opens gets no gradient from the robust points term
@@ -78,7 +90,12 @@ class RefineConfig:
     ``steps`` LM iterations (fixed budget); ``n_points`` hand pixels sampled per frame;
     ``*_sigma*`` the scale of each residual (its weight is 1/σ²); ``*_robust*`` the Geman–McClure
     scale c of a term, in units of its σ; ``from_previous`` start from the previous
-    frame's refined pose when its objective is lower than the max-sum result's; ``reopen``
+    frame's refined pose when its objective is lower than the max-sum result's, and
+    (``digit_starts``) each digit's angles from the other start where that lowers it;
+    ``occluder_margin_mm`` how far in front of an axis point the scene must lie for the point
+    to count as hidden by it (None: never, every point must lie on the hand's silhouette);
+    ``occluded_robust`` the depth term's robust scale where the data lie in front of the model
+    (module doc; ``robust`` makes the term symmetric, as it was before); ``reopen``
     then try each digit straightened (``open_angles``) and keep it so where the objective falls
     (off by default: with ``--predict``, it helps the thumb that unfolds in ``flex``, frames
     60–299 9.5 → 6.6 mm, but opens fingers that hold the ball in ``reach``, frames 130–179
@@ -95,7 +112,10 @@ class RefineConfig:
     temporal_wrist_sigma_mm: float = 30.0
     temporal_rotation_sigma: float = float(np.deg2rad(20.0))
     temporal_angle_sigma: float = float(np.deg2rad(25.0))
+    occluder_margin_mm: float | None = 15.0
+    occluded_robust: float = 1.0
     from_previous: bool = True
+    digit_starts: bool = True
     reopen: bool = False
     seed: int = 0
 
@@ -103,8 +123,11 @@ class RefineConfig:
         if self.steps < 1 or self.n_points < 1:
             raise ValueError("steps and n_points must be positive")
         sig = (self.point_sigma_mm, self.depth_sigma_mm, self.silhouette_sigma_mm, self.robust,
+               self.occluded_robust,
                self.limit_sigma, self.temporal_wrist_sigma_mm, self.temporal_rotation_sigma,
                self.temporal_angle_sigma)  # fmt: skip
+        if self.occluder_margin_mm is not None:
+            sig = sig + (self.occluder_margin_mm,)
         if not all(s > 0 for s in sig):
             raise ValueError("every sigma and the robust scale must be positive")
 
@@ -196,6 +219,7 @@ class _Data(eqx.Module):
     depth: jax.Array  # (P,) observed depth
     weight: jax.Array  # (P,) 1 for a sampled hand pixel, 0 for padding
     silhouette: jax.Array  # (S, S) distance (px) of each crop pixel to the nearest hand pixel
+    scene: jax.Array  # (S, S) observed depth of every crop pixel (0: none)
     origin: jax.Array  # (2,) crop origin (u0, v0)
 
 
@@ -217,7 +241,7 @@ def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int
     sil = jnp.linalg.norm((grid - obs.nearest).astype(jnp.float32), axis=-1)
     weight = (top > 0).astype(jnp.float32)
     return _Data(points, rays[:, 0], rays[:, 1], jnp.where(weight > 0, z, 1.0), weight, sil,
-                 obs.origin)  # fmt: skip
+                 obs.scene, obs.origin)  # fmt: skip
 
 
 def _bilinear(img, r, c):
@@ -266,15 +290,24 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_pts = wt * _rho(d_pts / cfg.point_sigma_mm, c)
     m = model_depth(data.x, data.y, parts, shape)
     hit = jnp.isfinite(m) & (wt > 0)
-    r_depth = jnp.where(hit, _rho((jnp.where(hit, m, data.depth) - data.depth)
-                                  / cfg.depth_sigma_mm, c), 0.0)  # fmt: skip
+    dd = (jnp.where(hit, m, data.depth) - data.depth) / cfg.depth_sigma_mm
+    # the data in front of the model (dd > 0) may hide it: bounded by the smaller scale
+    r_depth = jnp.where(hit, jnp.where(dd > 0, _rho(dd, cfg.occluded_robust), _rho(dd, c)), 0.0)
     s = axis_samples(parts, shape)
     z = jnp.maximum(s[:, 2], 100.0)
     u = intr.fx * s[:, 0] / z + intr.cx
     v = intr.fy * s[:, 1] / z + intr.cy
-    px, in_crop = _bilinear(data.silhouette, v - data.origin[1], u - data.origin[0])
+    r, col = v - data.origin[1], u - data.origin[0]
+    px, in_crop = _bilinear(data.silhouette, r, col)
     any_data = jnp.any(data.weight > 0)
-    r_sil = jnp.where(in_crop & any_data, _rho(px * z / intr.fx / cfg.silhouette_sigma_mm, c), 0.0)
+    seen = in_crop & any_data
+    if cfg.occluder_margin_mm is not None:  # something in front: the sample may be hidden there
+        S = data.scene.shape[0]
+        ri = jnp.clip(jnp.round(r), 0, S - 1).astype(jnp.int32)
+        ci = jnp.clip(jnp.round(col), 0, S - 1).astype(jnp.int32)
+        front = data.scene[ri, ci]
+        seen = seen & ~((front > 0) & (front < s[:, 2] - cfg.occluder_margin_mm))
+    r_sil = jnp.where(seen, _rho(px * z / intr.fx / cfg.silhouette_sigma_mm, c), 0.0)
     r_lim = limits.distance(pose.angles).ravel() / cfg.limit_sigma
     r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
@@ -336,6 +369,16 @@ def refine(
         c1 = cost(other)
         use_prev = c1 < c0
         start = jax.tree.map(lambda a, b: jnp.where(use_prev, b, a), start, other)
+        if cfg.digit_starts:  # then each digit from whichever start explains it better
+            best = cost(start)
+            for digit in range(5):
+                idx = np.asarray(DIGIT_FREE[digit])
+                alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
+                cand = dict(start, angles=start["angles"].at[idx].set(alt[idx]))
+                cc = cost(cand)
+                better = cc < best
+                start = jax.tree.map(lambda a, b, m=better: jnp.where(m, b, a), start, cand)
+                best = jnp.minimum(best, cc)
     else:
         use_prev = jnp.asarray(False)
     if cfg.reopen:  # a digit stuck folded while it opened: no gradient reaches it (robust loss)

@@ -35,6 +35,26 @@ def test_nearest_map_matches_brute_force():
     )
 
 
+def test_scene_keeps_every_pixel_of_the_crop():
+    """``scene`` is the sensor's depth over the whole crop — hand or not; NaN and negative
+    depths (no return) become 0."""
+    rng = np.random.default_rng(1)
+    depth = rng.uniform(800, 2000, (480, 640)).astype(np.float32)
+    depth[100:110, 600:640] = np.nan
+    depth[120:130, 600:640] = -5.0
+    mask = np.zeros((480, 640), bool)
+    mask[90:140, 610:630] = True
+    obs = make_observation(depth, mask, backproject(620, 115, 1000.0, KINECT_V1), KINECT_V1)
+    u0, v0 = (int(a) for a in np.asarray(obs.origin))
+    scene, want = np.asarray(obs.scene), depth[v0 : v0 + 128, u0 : u0 + 128]
+    ok = np.isfinite(want) & (want > 0)
+    np.testing.assert_array_equal(scene[ok], want[ok])
+    assert not scene[~ok].any() and (~ok).sum() == 10 * 40 * 2
+    hand = np.asarray(obs.depth) > 0
+    np.testing.assert_array_equal(np.asarray(obs.depth)[hand], scene[hand])
+    assert hand.sum() == (mask[v0 : v0 + 128, u0 : u0 + 128] & ok).sum() > 0
+
+
 def test_crop_is_clipped_to_the_image_and_centred():
     depth = np.full((480, 640), 1000.0, np.float32)
     mask = np.ones((480, 640), bool)

@@ -8,13 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhand import evaluate
+from jaxhand import evaluate, render
 from jaxhand import hand as H
 from jaxhand import refine as RF
 from jaxhand import rotations as rot
@@ -243,3 +244,94 @@ def test_config_rejects_bad_values():
         RF.RefineConfig(steps=0)
     with pytest.raises(ValueError):
         RF.RefineConfig(point_sigma_mm=0.0)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(occluder_margin_mm=-1.0)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(occluded_robust=0.0)
+
+
+# the refinement before it knew about occluders: the silhouette holds every axis sample onto
+# the hand's pixels, and data in front of the model cost as much as data behind it
+BLIND = dataclasses.replace(CFG, occluder_margin_mm=None, occluded_robust=CFG.robust)
+
+
+def _render_parts(pose):
+    """(16, 480, 640) depth of each part of the model (inf where missed) and the part poses."""
+    parts = H.forward(pose, SHAPE)
+    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
+    x = jnp.asarray(((u - INTR.cx) / INTR.fx).ravel())
+    y = jnp.asarray(((v - INTR.cy) / INTR.fy).ravel())
+    pd = np.asarray(jax.jit(render.part_depths)(x, y, parts, SHAPE)).reshape(16, 480, 640)
+    return pd, parts
+
+
+def test_a_digit_hidden_behind_an_object_stays_where_it_was():
+    """A flat object 40 mm in front of the thumb covers it (its pixels leave the hand mask);
+    from the true pose the thumb has no data to go by. With the occluder rule the silhouette
+    does not drag its axis onto the visible hand, so it stays; without, it moves ~20 mm."""
+    for seed in (20, 21):
+        truth = _pose(seed, spread=0.15)
+        pd, parts = _render_parts(truth)
+        d = pd.min(0)
+        cover = cv2.dilate(np.isfinite(pd[1:4]).any(0).astype(np.uint8), np.ones((7, 7))) > 0
+        hand = np.isfinite(d) & ~cover
+        depth = np.where(hand, d, 0.0)
+        depth[cover] = float(np.asarray(parts.centre[1:4, 2]).min()) - 40.0
+        obs = make_observation(depth.astype(np.float32), hand, np.asarray(parts.centre[0]), INTR)
+        assert np.asarray(obs.scene)[np.asarray(obs.depth) == 0].max() > 0  # the object is seen
+        kp_true = np.asarray(H.keypoints(parts, SHAPE))
+        err = {}
+        for name, cfg in (("rule", CFG), ("blind", BLIND)):
+            out = _refine(parts, parts, obs, SHAPE, LIMITS, INTR, cfg)
+            e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+            err[name] = e[1:5].mean()  # the thumb's keypoints
+        assert err["rule"] < 1.0 and err["blind"] > 8.0, (seed, err)
+
+
+def test_data_in_front_of_a_part_pulls_less_than_data_behind_it():
+    """Skin 40 mm in front of a finger part (where nothing in the model is) may be something
+    hiding it; bounded at ``occluded_robust`` it moves the hand ~3x less than when it costs as
+    much as the model lying in front of the data."""
+    worst = {"rule": [], "blind": []}
+    for seed in (20, 21):
+        truth = _pose(seed, spread=0.15)
+        pd, parts = _render_parts(truth)
+        d = pd.min(0)
+        kp_true = np.asarray(H.keypoints(parts, SHAPE))
+        for part in (5, 8):  # the index and middle fingers' middle phalanges
+            seen = np.isfinite(d) & (pd.argmin(0) == part)
+            depth = np.where(np.isfinite(d), d, 0.0) - np.where(seen, 40.0, 0.0)
+            obs = make_observation(depth.astype(np.float32), np.isfinite(d),
+                                   np.asarray(parts.centre[0]), INTR)  # fmt: skip
+            for name, cfg in (("rule", CFG), ("blind", BLIND)):
+                out = _refine(parts, parts, obs, SHAPE, LIMITS, INTR, cfg)
+                e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+                worst[name].append(e.max())
+    assert np.mean(worst["rule"]) < 0.5 * np.mean(worst["blind"]), worst
+
+
+def test_each_digit_takes_the_better_start():
+    """Max-sum folded the index finger (its data unexplained) but placed the rest of the hand
+    right; the previous frame's pose has the index right but the whole hand 15 mm off. The
+    whole-pose choice keeps the max-sum start; ``digit_starts`` then takes the index's angles
+    from the previous pose, which LM alone cannot reach (the robust points term gives no
+    gradient out of the fold)."""
+    truth = _pose(9, spread=0.1)
+    obs, parts_true = _observe(truth)
+    folded = (
+        H.free_angles(truth.angles)
+        .at[np.asarray(RF.DIGIT_FREE[1])[[0, 2, 3]]]
+        .set(jnp.deg2rad(jnp.array([80.0, 95.0, 60.0])))
+    )
+    max_sum = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(folded)), SHAPE)
+    shifted = dataclasses.replace(truth, wrist=truth.wrist + jnp.array([15.0, 0.0, 0.0]))
+    previous = H.forward(shifted, SHAPE)
+    kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+    errs = {}
+    for digit_starts in (True, False):
+        cfg = dataclasses.replace(CFG, digit_starts=digit_starts)
+        out = _refine(max_sum, previous, obs, SHAPE, LIMITS, INTR, cfg)
+        assert not bool(out.from_previous)  # the whole-pose choice: the max-sum start
+        e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+        errs[digit_starts] = e[5:9].mean()  # the index finger's keypoints
+    assert errs[True] < 3.0 and errs[False] > 15.0, errs
