@@ -361,39 +361,41 @@ def refine(
         r = fn(p, args)
         return jnp.sum(r * r)
 
+    def pick(m, a, b):  # b where m, else a
+        return jax.tree.map(lambda x, y: jnp.where(m, y, x), a, b)
+
+    def per_digit(start, candidate):  # each digit in turn: keep candidate(start, digit) if better
+        best = cost(start)
+        for digit in range(5):
+            cand = candidate(start, digit)
+            cc = cost(cand)
+            start, best = pick(cc < best, start, cand), jnp.minimum(best, cc)
+        return start
+
     solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
     start = from_max_sum = _params_from(pose0, base)
     c0 = cost(start)
     if cfg.from_previous:
         other = _params_from(prev_pose, base)
-        c1 = cost(other)
-        use_prev = c1 < c0
-        start = jax.tree.map(lambda a, b: jnp.where(use_prev, b, a), start, other)
+        use_prev = cost(other) < c0
+        start = pick(use_prev, start, other)
         if cfg.digit_starts:  # then each digit from whichever start explains it better
-            best = cost(start)
-            for digit in range(5):
+            alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
+
+            def from_other(p, digit):
                 idx = np.asarray(DIGIT_FREE[digit])
-                alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
-                cand = dict(start, angles=start["angles"].at[idx].set(alt[idx]))
-                cc = cost(cand)
-                better = cc < best
-                start = jax.tree.map(lambda a, b, m=better: jnp.where(m, b, a), start, cand)
-                best = jnp.minimum(best, cc)
+                return dict(p, angles=p["angles"].at[idx].set(alt[idx]))
+
+            start = per_digit(start, from_other)
     else:
         use_prev = jnp.asarray(False)
     if cfg.reopen:  # a digit stuck folded while it opened: no gradient reaches it (robust loss)
-        best = cost(start)
-        for digit in range(5):
-            cand = dict(start, angles=open_angles(start["angles"], digit))
-            cc = cost(cand)
-            better = cc < best
-            start = jax.tree.map(lambda a, b, m=better: jnp.where(m, b, a), start, cand)
-            best = jnp.minimum(best, cc)
+        start = per_digit(start, lambda p, digit: dict(p, angles=open_angles(p["angles"], digit)))
     sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data
     keep = (c <= c0) & obs.ok
-    value = jax.tree.map(lambda v, s: jnp.where(keep, v, s), sol.value, from_max_sum)
+    value = pick(keep, from_max_sum, sol.value)
     pose = _pose(value, base)
     return RefineOutput(
         pose=pose,

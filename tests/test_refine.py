@@ -43,13 +43,28 @@ def _pose(seed=0, spread=0.25, wrist=(30.0, -20.0, 1150.0)):
     )
 
 
+def _image_rays():
+    """Image-plane rays (x, y) of every pixel of a 640 × 480 image, flattened."""
+    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
+    return jnp.asarray(((u - INTR.cx) / INTR.fx).ravel()), jnp.asarray(
+        ((v - INTR.cy) / INTR.fy).ravel()
+    )
+
+
+def _fold_index(pose):
+    """``pose`` with the index finger folded into the palm (MCP 80°, PIP 95°, DIP 60°)."""
+    folded = (
+        H.free_angles(pose.angles)
+        .at[np.asarray(RF.DIGIT_FREE[1])[[0, 2, 3]]]
+        .set(jnp.deg2rad(jnp.array([80.0, 95.0, 60.0])))
+    )
+    return dataclasses.replace(pose, angles=H.angles_from_free(folded))
+
+
 def _observe(pose, shape=SHAPE):
     """Render the model itself into a full depth image and cut its observation."""
     parts = H.forward(pose, shape)
-    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
-    x = jnp.asarray(((u - INTR.cx) / INTR.fx).ravel())
-    y = jnp.asarray(((v - INTR.cy) / INTR.fy).ravel())
-    d = np.asarray(jax.jit(RF.model_depth)(x, y, parts, shape)).reshape(480, 640)
+    d = np.asarray(jax.jit(RF.model_depth)(*_image_rays(), parts, shape)).reshape(480, 640)
     mask = np.isfinite(d)
     depth = np.where(mask, d, 0.0).astype(np.float32)
     return make_observation(depth, mask, np.asarray(parts.centre[0]), INTR), parts
@@ -203,12 +218,7 @@ def test_a_finger_stuck_folded_is_reopened():
     free = H.free_angles(truth.angles)
     truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 1)))
     obs, parts_true = _observe(truth)
-    folded = (
-        H.free_angles(truth.angles)
-        .at[np.asarray(RF.DIGIT_FREE[1])[[0, 2, 3]]]
-        .set(jnp.deg2rad(jnp.array([80.0, 95.0, 60.0])))
-    )
-    start = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(folded)), SHAPE)
+    start = H.forward(_fold_index(truth), SHAPE)
     kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
     errs = {}
     for reopen in (True, False):
@@ -258,10 +268,7 @@ BLIND = dataclasses.replace(CFG, occluder_margin_mm=None, occluded_robust=CFG.ro
 def _render_parts(pose):
     """(16, 480, 640) depth of each part of the model (inf where missed) and the part poses."""
     parts = H.forward(pose, SHAPE)
-    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
-    x = jnp.asarray(((u - INTR.cx) / INTR.fx).ravel())
-    y = jnp.asarray(((v - INTR.cy) / INTR.fy).ravel())
-    pd = np.asarray(jax.jit(render.part_depths)(x, y, parts, SHAPE)).reshape(16, 480, 640)
+    pd = np.asarray(jax.jit(render.part_depths)(*_image_rays(), parts, SHAPE)).reshape(16, 480, 640)
     return pd, parts
 
 
@@ -318,12 +325,7 @@ def test_each_digit_takes_the_better_start():
     gradient out of the fold)."""
     truth = _pose(9, spread=0.1)
     obs, parts_true = _observe(truth)
-    folded = (
-        H.free_angles(truth.angles)
-        .at[np.asarray(RF.DIGIT_FREE[1])[[0, 2, 3]]]
-        .set(jnp.deg2rad(jnp.array([80.0, 95.0, 60.0])))
-    )
-    max_sum = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(folded)), SHAPE)
+    max_sum = H.forward(_fold_index(truth), SHAPE)
     shifted = dataclasses.replace(truth, wrist=truth.wrist + jnp.array([15.0, 0.0, 0.0]))
     previous = H.forward(shifted, SHAPE)
     kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
