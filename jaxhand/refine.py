@@ -49,11 +49,17 @@ where that lowers the objective: max-sum often gets the hand right and one finge
 finger folded onto its neighbour's data), the previous pose the finger right and the hand a
 little off, and LM cannot walk a finger out of a fold (the robust points term gives it no
 gradient). (Solving from both, vmapped, and keeping the better solution doubles the time and
-compiles in 38 s instead of 16 s on our 2-core machine.) Optionally (``reopen``) each digit in turn
-is then tried straightened (``open_angles``) and kept so where that lowers the objective: a
-finger that stays folded while the real one opens gets no gradient from the robust points term
-(its data lie beyond the loss's scale), and so it would stay folded (our ``flex`` sequence's
-thumb).
+compiles in 38 s instead of 16 s on our 2-core machine.) Then (``reopen``) each digit in turn
+is tried at a few flexion levels (``open_angles``: every flexion of the digit 0, 0.6 and
+1.2 rad, straight to half-closed) and kept so where that lowers the objective: a finger that
+stays folded while the real one opens, or flips backwards while the real one closes, gets no
+gradient from the robust points term (its data lie beyond the loss's scale), and both starts
+may carry it (our ``flex`` sequence: the ring finger folded while it opens, frames 249–270;
+the thumb bent back in the fist, 112–143). A digit mostly behind an object (``occluded_share``
+over ``reopen_occluded``: the scene shows something in front of most of its surface) is not
+tried: its pixels are the object's, so any flexion costs the data nothing and the choice would
+be arbitrary (without this rule the levels opened the fingers that hold the ball in ``reach``:
+17.9 mm instead of 7.0).
 
 A frame without usable data (``obs.ok`` False) is not refined.
 """
@@ -96,10 +102,10 @@ class RefineConfig:
     to count as hidden by it (None: never, every point must lie on the hand's silhouette);
     ``occluded_robust`` the depth term's robust scale where the data lie in front of the model
     (module doc; ``robust`` makes the term symmetric, as it was before); ``reopen``
-    then try each digit straightened (``open_angles``) and keep it so where the objective falls
-    (off by default: with ``--predict``, it helps the thumb that unfolds in ``flex``, frames
-    60–299 9.5 → 6.6 mm, but opens fingers that hold the ball in ``reach``, frames 130–179
-    12.4 → 39.2 mm).
+    then try each digit at each flexion of ``reopen_levels`` (``open_angles``) and keep it so
+    where the objective falls, except a digit whose ``occluded_share`` exceeds
+    ``reopen_occluded`` (None: every digit; the rule needs ``occluder_margin_mm``, and is off
+    without it).
     """
 
     steps: int = 8
@@ -116,7 +122,9 @@ class RefineConfig:
     occluded_robust: float = 1.0
     from_previous: bool = True
     digit_starts: bool = True
-    reopen: bool = False
+    reopen: bool = True
+    reopen_levels: tuple[float, ...] = (0.0, 0.6, 1.2)
+    reopen_occluded: float | None = 0.5
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -128,6 +136,8 @@ class RefineConfig:
                self.temporal_angle_sigma)  # fmt: skip
         if self.occluder_margin_mm is not None:
             sig = sig + (self.occluder_margin_mm,)
+        if self.reopen_occluded is not None and not 0.0 <= self.reopen_occluded <= 1.0:
+            raise ValueError("reopen_occluded is a share: between 0 and 1, or None")
         if not all(s > 0 for s in sig):
             raise ValueError("every sigma and the robust scale must be positive")
 
@@ -271,6 +281,34 @@ class _Prior(eqx.Module):
         return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles))
 
 
+def occluded_share(
+    parts: H.PartPoses,
+    shape: H.HandShape,
+    data: _Data,
+    intr: Intrinsics,
+    margin_mm: float,
+    step: int = 4,
+):
+    """(5,) the share of each digit's visible model surface (the pixels, on a grid of every
+    ``step``-th crop pixel, where the digit is the model's front surface) behind which the
+    scene shows something more than ``margin_mm`` in front of it: a digit hidden by what the
+    model does not contain (a held ball, the other hand), not by its own hand. 0 for a digit
+    the model does not show."""
+    S = data.scene.shape[0]
+    g = jnp.arange(0, S, step)
+    rows, cols = (a.ravel() for a in jnp.meshgrid(g, g, indexing="ij"))
+    rays = pixel_rays_jax(cols + data.origin[0], rows + data.origin[1], intr)
+    d = R.part_depths(rays[:, 0], rays[:, 1], parts, shape)  # (16, G)
+    front, depth = jnp.argmin(d, axis=0), jnp.min(d, axis=0)
+    scene = data.scene[rows, cols]
+    shown = jnp.isfinite(depth) & (front > 0)
+    hidden = shown & (scene > 0) & (scene < depth - margin_mm)
+    digit = (front - 1) // 3  # parts 1 + 3k … 3 + 3k are digit k
+    n = jnp.stack([jnp.sum(shown & (digit == k)) for k in range(5)])
+    h = jnp.stack([jnp.sum(hidden & (digit == k)) for k in range(5)])
+    return h / jnp.maximum(n, 1)
+
+
 def _pose(params, base_rotation):
     angles = H.angles_from_free(params["angles"])
     return H.KinematicPose(params["wrist"], base_rotation @ rot.exp_so3(params["w"]), angles)
@@ -322,12 +360,13 @@ DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k +
 _FLEXIONS = (0, 3, 4)  # of the thumb's five; of a finger's four: 0, 2, 3
 
 
-def open_angles(free, digit: int):
-    """The free angles with digit ``digit`` (0 thumb … 4 little) straightened: its flexions 0
-    (a finger keeps its MCP abduction; the thumb keeps its CMC abduction and twist)."""
+def open_angles(free, digit: int, level: float = 0.0):
+    """The free angles with digit ``digit`` (0 thumb … 4 little) at flexion ``level`` (rad):
+    every flexion of the digit set to it, 0 straightens it (a finger keeps its MCP abduction;
+    the thumb keeps its CMC abduction and twist)."""
     idx = np.asarray(DIGIT_FREE[digit])
     flex = idx[list(_FLEXIONS)] if digit == 0 else idx[[0, 2, 3]]
-    return free.at[flex].set(0.0)
+    return free.at[flex].set(level)
 
 
 def _params_from(pose: H.KinematicPose, base_rotation):
@@ -364,12 +403,15 @@ def refine(
     def pick(m, a, b):  # b where m, else a
         return jax.tree.map(lambda x, y: jnp.where(m, y, x), a, b)
 
-    def per_digit(start, candidate):  # each digit in turn: keep candidate(start, digit) if better
+    def per_digit(start, candidate, skip=None):
+        """Each digit in turn (but the ``skip`` ones): keep candidate(start, digit) where it
+        lowers the cost."""
         best = cost(start)
         for digit in range(5):
             cand = candidate(start, digit)
             cc = cost(cand)
-            start, best = pick(cc < best, start, cand), jnp.minimum(best, cc)
+            better = cc < best if skip is None else (cc < best) & ~skip[digit]
+            start, best = pick(better, start, cand), jnp.where(better, cc, best)
         return start
 
     solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
@@ -390,7 +432,21 @@ def refine(
     else:
         use_prev = jnp.asarray(False)
     if cfg.reopen:  # a digit stuck folded while it opened: no gradient reaches it (robust loss)
-        start = per_digit(start, lambda p, digit: dict(p, angles=open_angles(p["angles"], digit)))
+        skip = None
+        if cfg.reopen_occluded is not None and cfg.occluder_margin_mm is not None:
+            # a digit behind an object has nothing to open to: its pixels are the object's
+            at = H.forward(_pose(start, base), shape)
+            skip = (
+                occluded_share(at, shape, data, intr, cfg.occluder_margin_mm) > cfg.reopen_occluded
+            )
+        for level in cfg.reopen_levels:
+            start = per_digit(
+                start,
+                lambda p, digit, level=level: dict(
+                    p, angles=open_angles(p["angles"], digit, level)
+                ),
+                skip,
+            )
     sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data

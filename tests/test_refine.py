@@ -229,13 +229,15 @@ def test_a_finger_stuck_folded_is_reopened():
     assert errs[True] < 3.0 and errs[False] > 15.0, errs
 
 
-def test_open_angles_straighten_one_digit():
+def test_open_angles_set_one_digits_flexions():
     free = jnp.arange(1.0, 22.0)
     for digit in range(5):
-        out = np.asarray(RF.open_angles(free, digit))
-        changed = np.flatnonzero(out != np.asarray(free))
         idx = np.asarray(RF.DIGIT_FREE[digit])
-        assert set(changed) <= set(idx) and len(changed) == 3 and not out[changed].any()
+        for level in (0.0, 0.6):
+            out = np.asarray(RF.open_angles(free, digit, level))
+            changed = np.flatnonzero(out != np.asarray(free))
+            assert set(changed) <= set(idx) and len(changed) == 3
+            np.testing.assert_allclose(out[changed], level)
     assert sorted(i for d in RF.DIGIT_FREE for i in d) == list(range(21))
 
 
@@ -258,11 +260,15 @@ def test_config_rejects_bad_values():
         RF.RefineConfig(occluder_margin_mm=-1.0)
     with pytest.raises(ValueError):
         RF.RefineConfig(occluded_robust=0.0)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(reopen_occluded=1.5)
 
 
 # the refinement before it knew about occluders: the silhouette holds every axis sample onto
-# the hand's pixels, and data in front of the model cost as much as data behind it
-BLIND = dataclasses.replace(CFG, occluder_margin_mm=None, occluded_robust=CFG.robust)
+# the hand's pixels, data in front of the model cost as much as data behind it (and no
+# digit was reopened)
+BLIND = dataclasses.replace(CFG, occluder_margin_mm=None, occluded_robust=CFG.robust, reopen=False)
+NO_REOPEN = dataclasses.replace(CFG, reopen=False)
 
 
 def _render_parts(pose):
@@ -272,19 +278,26 @@ def _render_parts(pose):
     return pd, parts
 
 
+def _cover_thumb(truth):
+    """The observation of ``truth`` with a flat object 40 mm in front of the thumb covering it
+    (its pixels leave the hand mask, as a held ball's do), and the true part poses."""
+    pd, parts = _render_parts(truth)
+    d = pd.min(0)
+    cover = cv2.dilate(np.isfinite(pd[1:4]).any(0).astype(np.uint8), np.ones((7, 7))) > 0
+    hand = np.isfinite(d) & ~cover
+    depth = np.where(hand, d, 0.0)
+    depth[cover] = float(np.asarray(parts.centre[1:4, 2]).min()) - 40.0
+    obs = make_observation(depth.astype(np.float32), hand, np.asarray(parts.centre[0]), INTR)
+    return obs, parts
+
+
 def test_a_digit_hidden_behind_an_object_stays_where_it_was():
     """A flat object 40 mm in front of the thumb covers it (its pixels leave the hand mask);
     from the true pose the thumb has no data to go by. With the occluder rule the silhouette
     does not drag its axis onto the visible hand, so it stays; without, it moves ~20 mm."""
     for seed in (20, 21):
         truth = _pose(seed, spread=0.15)
-        pd, parts = _render_parts(truth)
-        d = pd.min(0)
-        cover = cv2.dilate(np.isfinite(pd[1:4]).any(0).astype(np.uint8), np.ones((7, 7))) > 0
-        hand = np.isfinite(d) & ~cover
-        depth = np.where(hand, d, 0.0)
-        depth[cover] = float(np.asarray(parts.centre[1:4, 2]).min()) - 40.0
-        obs = make_observation(depth.astype(np.float32), hand, np.asarray(parts.centre[0]), INTR)
+        obs, parts = _cover_thumb(truth)
         assert np.asarray(obs.scene)[np.asarray(obs.depth) == 0].max() > 0  # the object is seen
         kp_true = np.asarray(H.keypoints(parts, SHAPE))
         err = {}
@@ -310,7 +323,9 @@ def test_data_in_front_of_a_part_pulls_less_than_data_behind_it():
             depth = np.where(np.isfinite(d), d, 0.0) - np.where(seen, 40.0, 0.0)
             obs = make_observation(depth.astype(np.float32), np.isfinite(d),
                                    np.asarray(parts.centre[0]), INTR)  # fmt: skip
-            for name, cfg in (("rule", CFG), ("blind", BLIND)):
+            # the depth term alone (reopen off: a level may flex the finger towards that skin,
+            # 40 mm closer, as if the finger curled towards the camera)
+            for name, cfg in (("rule", NO_REOPEN), ("blind", BLIND)):
                 out = _refine(parts, parts, obs, SHAPE, LIMITS, INTR, cfg)
                 e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
                 worst[name].append(e.max())
@@ -330,10 +345,89 @@ def test_each_digit_takes_the_better_start():
     previous = H.forward(shifted, SHAPE)
     kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
     errs = {}
-    for digit_starts in (True, False):
-        cfg = dataclasses.replace(CFG, digit_starts=digit_starts)
+    for digit_starts in (True, False):  # (reopen off: its levels could unfold it too)
+        cfg = dataclasses.replace(NO_REOPEN, digit_starts=digit_starts)
         out = _refine(max_sum, previous, obs, SHAPE, LIMITS, INTR, cfg)
         assert not bool(out.from_previous)  # the whole-pose choice: the max-sum start
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         errs[digit_starts] = e[5:9].mean()  # the index finger's keypoints
     assert errs[True] < 3.0 and errs[False] > 15.0, errs
+
+
+def test_occluded_share_sees_an_object_not_the_hand_itself():
+    """The model's own rendering hides nothing (a finger behind another finger is the hand's
+    own occlusion); a flat object in front of the thumb hides all of the thumb and nothing
+    else; NumPy count on the full-resolution part images agrees."""
+    for seed in (20, 21):
+        truth = _pose(seed, spread=0.15)
+        obs, parts = _observe(truth)
+        share = np.asarray(RF.occluded_share(parts, SHAPE, RF.sample_data(obs, INTR, 64), INTR,
+                                             15.0))  # fmt: skip
+        assert np.all(share == 0.0), share
+        covered, _ = _cover_thumb(truth)
+        share = np.asarray(RF.occluded_share(parts, SHAPE, RF.sample_data(covered, INTR, 64),
+                                             INTR, 15.0))  # fmt: skip
+        # NumPy: every 4th pixel of the crop, the front part, the scene in front of it
+        pd, _ = _render_parts(truth)
+        S, (u0, v0) = obs.depth.shape[0], np.asarray(covered.origin)
+        g = np.arange(0, S, 4)
+        rr, cc = np.meshgrid(g + v0, g + u0, indexing="ij")
+        inside = (rr < 480) & (cc < 640)
+        sub = pd[:, rr[inside], cc[inside]]
+        scene = np.asarray(covered.scene)[np.meshgrid(g, g, indexing="ij")][inside]
+        front, depth = sub.argmin(0), sub.min(0)
+        shown = np.isfinite(depth) & (front > 0)
+        hid = shown & (scene > 0) & (scene < depth - 15.0)
+        ref = [hid[(front - 1) // 3 == k].sum() / max(shown[(front - 1) // 3 == k].sum(), 1)
+               for k in range(5)]  # fmt: skip
+        np.testing.assert_allclose(share, ref, atol=0.02)
+        assert share[0] > 0.9 and np.all(share[1:] < 0.5), share  # the object overlaps a little
+
+
+def test_a_finger_folded_reopens_to_the_flexion_that_explains_it():
+    """Data of a half-closed index finger (every flexion 0.6 rad), a start with it folded into
+    the palm: straightening alone does not find it, the 0.6 rad level does."""
+    truth = _pose(9, spread=0.1)
+    free = H.free_angles(truth.angles)
+    truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 1, 0.6)))
+    obs, parts_true = _observe(truth)
+    start = H.forward(_fold_index(truth), SHAPE)
+    kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+    errs = {}
+    for levels in ((0.0,), (0.0, 0.6, 1.2)):
+        cfg = dataclasses.replace(CFG, reopen=True, reopen_levels=levels)
+        out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
+        e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+        errs[levels] = e[5:9].mean()  # the index finger's keypoints
+    assert errs[(0.0, 0.6, 1.2)] < 3.0 and errs[(0.0,)] > 15.0, errs
+
+
+def test_a_digit_behind_an_object_is_not_reopened():
+    """The index finger, half closed in the data, starts folded into the palm (as in the test
+    above), and an object 40 mm in front covers where the folded finger is: with
+    ``reopen_occluded`` a digit behind an object is left as it is (there is nothing to open it
+    to: its pixels are the object's) — here wrongly, which shows the rule acts; without the
+    rule the 0.6 rad level is found as before."""
+    truth = _pose(9, spread=0.1)
+    free = H.free_angles(truth.angles)
+    truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 1, 0.6)))
+    folded = _fold_index(truth)
+    pd_f, parts_f = _render_parts(folded)
+    pd, parts_true = _render_parts(truth)
+    d = pd.min(0)
+    seen_f = np.isin(pd_f.argmin(0), (4, 5, 6)) & np.isfinite(pd_f.min(0))
+    cover = cv2.dilate(seen_f.astype(np.uint8), np.ones((7, 7))) > 0
+    hand = np.isfinite(d) & ~cover
+    depth = np.where(hand, d, 0.0)
+    depth[cover] = float(np.asarray(parts_f.centre[4:7, 2]).min()) - 40.0
+    obs = make_observation(depth.astype(np.float32), hand, np.asarray(parts_true.centre[0]), INTR)
+    start = H.forward(folded, SHAPE)
+    kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+    errs = {}
+    for occ in (0.5, None):
+        cfg = dataclasses.replace(CFG, reopen=True, reopen_levels=(0.0, 0.6, 1.2),
+                                  reopen_occluded=occ)  # fmt: skip
+        out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
+        e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+        errs[occ] = e[5:9].mean()
+    assert errs[0.5] > 15.0 and errs[None] < 3.0, errs
