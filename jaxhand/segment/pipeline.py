@@ -5,7 +5,8 @@ Steps: point cloud → table plane removed (:mod:`.plane`) → skin region holdi
 the hand point that is cut off from the seed (ours) → point normals (:mod:`.normals`) →
 two-cylinder arm fit (:mod:`.arm`) → hand pixels distal of the wrist (:mod:`.hand_points`;
 the ball around the hand point instead when the fit's wrist cut disagrees with the hand,
-ours) → :func:`jaxhand.observation.make_observation`. Frames without colour,
+ours) → the ball near the hand (:mod:`.ball`, ours) →
+:func:`jaxhand.observation.make_observation`. Frames without colour,
 or a :class:`Segmenter` without a skin model, run depth-only: no skin step, plane removal,
 depth connectivity and the arm fit do the work. Bad input (an empty frame, no region, no arm)
 gives a result whose observation has ``ok`` False and whose ``flags`` say why; ``segment``
@@ -25,6 +26,7 @@ from jaxhand.camera import Intrinsics
 from jaxhand.hand import DEFAULT_HAND_LENGTH_MM
 from jaxhand.observation import DEFAULT_CROP_SIZE, HandObservation, make_observation
 from jaxhand.segment.arm import ArmFit, ArmModel, fit_arm
+from jaxhand.segment.ball import BallConfig, find_ball
 from jaxhand.segment.hand_points import (
     hand_pixels,
     nearest_region_point,
@@ -80,6 +82,9 @@ class SegmentConfig:
     rescue_above_plane_mm: float = 4.0  # plane pixels this far above it, touching the hand
     crop_size: int = DEFAULT_CROP_SIZE
     min_hand_points: int = 20
+    # the reaching task's ball (ours, :mod:`.ball`): non-skin, off the table, near the hand
+    find_ball: bool = True
+    ball: BallConfig = BallConfig()
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -91,7 +96,8 @@ class SegmentResult:
     ``no_hand_point``, ``no_skin``, ``no_region``, ``no_arm``, ``arm_cuts_palm`` (the arm fit's
     wrist cut keeps much less than the ball around the hand point: the hand is then that ball,
     as without an arm), ``few_hand_points``, ``error``).
-    ``next_hand_point`` is this frame's palm estimate (the hand point rule without a tracker)."""
+    ``next_hand_point`` is this frame's palm estimate (the hand point rule without a tracker);
+    ``ball`` the small object found near the hand (centre, radius; :mod:`.ball`) or None."""
 
     hand_mask: np.ndarray
     region_mask: np.ndarray
@@ -104,6 +110,7 @@ class SegmentResult:
     timings_ms: dict
     plane: Plane | None = None
     error: str | None = None
+    ball: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -344,6 +351,10 @@ class Segmenter:
             hand = self._rescue(raw_depth, pf.mask, plane, hand,
                                 arm if arm_ok else ArmFit.failed(0), hp)  # fmt: skip
         images["hand"] = hand
+        ball = None
+        if skin_on and cfg.find_ball:  # the object: neither skin nor table, near the hand
+            ball = find_ball(depth, valid & ~images["skin"], hand, intr, cfg.ball)
+        lap("ball")
         n_hand = int(hand.sum())
         if n_hand < cfg.min_hand_points:
             flags.append("few_hand_points")
@@ -361,6 +372,7 @@ class Segmenter:
         return SegmentResult(
             hand_mask=hand, region_mask=region, arm=arm, hand_point=hp, next_hand_point=next_hp,
             observation=obs, flags=tuple(flags), images=images, timings_ms=t, plane=plane,
+            ball=ball,
         )  # fmt: skip
 
     def _cuts_palm(self, depth, region, hand, hp):

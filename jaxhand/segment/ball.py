@@ -1,0 +1,153 @@
+"""The small object of the reaching task: a ball found in each frame, remembered while hidden.
+
+The thesis meant to track "hand motion when interacting with simple objects" and left object
+occlusion to future work (§5.3). In a reach-to-grasp the hand closes round the object, and the
+object and the fingers behind it drop out of sight together: our synthetic ``reach`` shows no
+pixel of the thumb for 47 of its 180 frames, while the thumb sweeps ~130 mm across the palm to
+oppose the fingers on the ball. Nothing in the depth says where it went; the object does: a
+digit hidden during a grasp touches what the hand holds. So the host finds the ball, remembers
+it while it is hidden, and tells the device step where it is while the hand holds it
+(``HandObservation.ball``; the refinement's contact term, ``jaxhand.refine``).
+
+* :func:`find_ball` — in one frame: the non-skin pixels that are neither the table plane nor
+  the hand, within ``near_mm`` of the hand's centroid; their largest connected component; a
+  sphere fitted to it (:func:`fit_sphere`), kept when it is a plausible small ball (enough
+  pixels, a radius in range, a small residual, its centre behind the surface seen).
+* :class:`BallMemory` — across frames: a ball seen is where the data put it; a ball not seen
+  stays where it was, unless the hand holds it — at least ``grasp_tips`` fingertips of the
+  last tracked pose within ``grasp_mm`` of its surface — and then it moves with the palm
+  (its position in the palm frame fixed when the hand took it).
+
+All host NumPy/OpenCV, deterministic (no random sampling).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+
+from jaxhand.camera import Intrinsics, backproject
+from jaxhand.hand import TIP_KEYPOINTS
+
+__all__ = ["BallConfig", "BallMemory", "find_ball", "fit_sphere"]
+
+
+@dataclasses.dataclass(frozen=True)
+class BallConfig:
+    """Parameters of the ball's detection and memory (mm, pixels)."""
+
+    near_mm: float = 120.0  # object pixels within this distance of the hand's centroid
+    min_pixels: int = 60
+    min_radius_mm: float = 8.0
+    max_radius_mm: float = 60.0
+    max_rms_mm: float = 3.0
+    grasp_mm: float = 15.0  # a fingertip this close to the ball's surface touches it
+    grasp_tips: int = 2  # the hand holds the ball when this many fingertips touch it
+
+
+def fit_sphere(points) -> tuple[np.ndarray, float, float]:
+    """Least-squares sphere through ``points`` (n, 3): (centre (3,), radius, RMS distance of the
+    points to the sphere). The algebraic fit (|p|² = 2 p·c + r² − |c|², linear) starts a few
+    Gauss–Newton steps on the geometric distances |p − c| − r."""
+    P = np.asarray(points, np.float64)
+    if len(P) < 4:
+        raise ValueError(f"a sphere needs at least 4 points, got {len(P)}")
+    A = np.c_[2.0 * P, np.ones(len(P))]
+    x, *_ = np.linalg.lstsq(A, (P**2).sum(1), rcond=None)
+    c = x[:3]
+    r = float(np.sqrt(max(x[3] + c @ c, 1e-9)))
+    for _ in range(10):
+        d = P - c
+        n = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        J = np.c_[-d / n[:, None], -np.ones(len(P))]
+        step, *_ = np.linalg.lstsq(J, -(n - r), rcond=None)
+        c, r = c + step[:3], r + float(step[3])
+        if np.abs(step).max() < 1e-4:
+            break
+    rms = float(np.sqrt(np.mean((np.linalg.norm(P - c, axis=1) - r) ** 2)))
+    return c, abs(r), rms
+
+
+def find_ball(
+    depth_mm: np.ndarray,
+    object_mask: np.ndarray,
+    hand_mask: np.ndarray,
+    intrinsics: Intrinsics,
+    config: BallConfig = BallConfig(),
+) -> np.ndarray | None:
+    """The ball (centre x, y, z, radius; float32 (4,), camera frame mm) among the pixels of
+    ``object_mask`` (the candidates: with depth, neither skin nor the table plane) near the
+    hand's pixels, or None when none is found (module doc)."""
+    depth = np.asarray(depth_mm, np.float32)
+    hand = np.asarray(hand_mask, bool) & (depth > 0)
+    if not hand.any():
+        return None
+    rows, cols = np.nonzero(hand)
+    z_min = max(float(depth[rows, cols].min()), 1.0)
+    pad = int(np.ceil(config.near_mm * intrinsics.fx / z_min))
+    a, b = max(0, rows.min() - pad), min(depth.shape[0], rows.max() + pad + 1)
+    c, e = max(0, cols.min() - pad), min(depth.shape[1], cols.max() + pad + 1)
+    win = (slice(a, b), slice(c, e))
+    cand = np.asarray(object_mask, bool)[win] & (depth[win] > 0) & ~hand[win]
+    # near the hand: within near_mm of its centroid (before the components, so that the ball
+    # is not joined to what lies beyond it in the image: the body, the other arm)
+    hand_centre = backproject(cols, rows, depth[rows, cols], intrinsics).mean(axis=0)
+    rr, cc = np.nonzero(cand)
+    pts = backproject(cc + c, rr + a, depth[rr + a, cc + c], intrinsics)
+    near = np.linalg.norm(pts - hand_centre, axis=1) < config.near_mm
+    if int(near.sum()) < config.min_pixels:
+        return None
+    cand[:] = False
+    cand[rr[near], cc[near]] = True
+    n, lab = cv2.connectedComponents(cand.view(np.uint8), connectivity=8)
+    sizes = np.bincount(lab.ravel(), minlength=n)
+    for k in np.argsort(sizes[1:])[::-1][:2] + 1:  # the two largest components
+        if sizes[k] < config.min_pixels:
+            break
+        kr, kc = np.nonzero(lab == k)
+        comp = backproject(kc + c, kr + a, depth[kr + a, kc + c], intrinsics)
+        centre, radius, rms = fit_sphere(comp)
+        if (
+            config.min_radius_mm <= radius <= config.max_radius_mm
+            and rms <= config.max_rms_mm
+            and centre[2] > float(np.median(comp[:, 2]))  # behind the surface the camera sees
+        ):
+            return np.array([*centre, radius], np.float32)
+    return None
+
+
+@dataclasses.dataclass
+class BallMemory:
+    """Where the ball is from frame to frame (module doc). ``ball`` (4,) centre and radius, or
+    None before one is seen; ``held`` whether the last tracked pose holds it; ``local`` its
+    centre in the palm frame while held."""
+
+    config: BallConfig = dataclasses.field(default_factory=BallConfig)
+    ball: np.ndarray | None = None
+    held: bool = False
+    local: np.ndarray | None = None
+
+    def update(self, seen, palm_centre, palm_rotation, keypoints) -> np.ndarray | None:
+        """This frame's ball from its detection ``seen`` ((4,) or None) and the last tracked
+        pose (palm centre (3,), rotation (3, 3), keypoints (21, 3)): the ball the device step
+        is given — only while the hand holds it — or None. (Given only while it is also
+        hidden, a thumb still hidden when the ball reappears loses its hold: measured worse.)"""
+        centre = np.asarray(palm_centre, np.float64)
+        R = np.asarray(palm_rotation, np.float64)
+        if seen is not None:
+            self.ball = np.asarray(seen, np.float32).copy()
+        elif self.ball is not None and self.held and self.local is not None:
+            self.ball = np.array([*(centre + R @ self.local), self.ball[3]], np.float32)
+        if self.ball is None:
+            self.held = False
+            return None
+        c, r = self.ball[:3].astype(np.float64), float(self.ball[3])
+        tips = np.asarray(keypoints, np.float64)[TIP_KEYPOINTS]
+        gap = np.abs(np.linalg.norm(tips - c, axis=1) - r)
+        held = int(np.sum(gap < self.config.grasp_mm)) >= self.config.grasp_tips
+        if held and (not self.held or seen is not None):  # taken now, or seen: its place
+            self.local = R.T @ (c - centre)
+        self.held = held
+        return self.ball.copy() if held else None

@@ -1,0 +1,110 @@
+"""The reaching task's ball (jaxhand.segment.ball): the sphere fit, its detection in a depth
+image beside a hand, and the memory that carries a hidden ball with the hand holding it."""
+
+import numpy as np
+import pytest
+
+from jaxhand import rotations as rot
+from jaxhand.camera import KINECT_V1
+from jaxhand.segment.ball import BallConfig, BallMemory, find_ball, fit_sphere
+
+INTR = KINECT_V1
+
+
+def _cap(centre, radius, n, rng, noise=0.0):
+    """Points on the camera-facing half of a sphere."""
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d[:, 2] = -np.abs(d[:, 2])  # the half towards the camera (smaller z)
+    return np.asarray(centre) + radius * d + rng.normal(0.0, noise, (n, 3))
+
+
+def test_fit_sphere_recovers_a_sphere_from_its_visible_half():
+    rng = np.random.default_rng(0)
+    c, r, rms = fit_sphere(_cap([10.0, -20.0, 1200.0], 22.0, 300, rng))
+    np.testing.assert_allclose(c, [10.0, -20.0, 1200.0], atol=1e-6)
+    assert abs(r - 22.0) < 1e-6 and rms < 1e-6
+    c, r, rms = fit_sphere(_cap([10.0, -20.0, 1200.0], 22.0, 300, rng, noise=1.5))
+    assert np.linalg.norm(c - [10.0, -20.0, 1200.0]) < 2.0 and abs(r - 22.0) < 1.5
+    assert 1.0 < rms < 2.0
+    with pytest.raises(ValueError):
+        fit_sphere(np.zeros((3, 3)))
+
+
+def _scene(ball_centre, ball_radius=22.0, box=False):
+    """A depth image: a flat hand-sized patch at 1180 mm and, beside it, a sphere (ray-cast)
+    or the face of a box; the hand mask and the object mask (what is not skin)."""
+    H, W = INTR.height, INTR.width
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
+    depth = np.zeros((H, W))
+    hand = (np.abs(u - 300) < 30) & (np.abs(v - 240) < 40)
+    depth[hand] = 1180.0
+    if box:
+        obj = (np.abs(u - 345) < 15) & (np.abs(v - 240) < 15)
+        depth[obj] = 1190.0
+    else:
+        c = np.asarray(ball_centre, float)
+        b = rays @ c
+        a = (rays**2).sum(-1)
+        disc = b**2 - a * (c @ c - ball_radius**2)
+        obj = disc > 0
+        depth[obj] = ((b - np.sqrt(np.where(obj, disc, 0.0))) / a)[obj]
+    return depth.astype(np.float32), hand & ~obj, obj
+
+
+def test_find_ball_beside_a_hand():
+    # the ball's centre ~95 mm right of the hand patch's centre, at about its depth
+    centre = np.array([(342 - INTR.cx) / INTR.fx * 1200, (240 - INTR.cy) / INTR.fy * 1200, 1200.0])
+    depth, hand, obj = _scene(centre)
+    ball = find_ball(depth, obj, hand, INTR)
+    assert ball is not None
+    assert np.linalg.norm(ball[:3] - centre) < 1.0 and abs(ball[3] - 22.0) < 0.5
+    # a box's face is not a ball; the same ball far from the hand is not the hand's
+    depth_b, hand_b, obj_b = _scene(None, box=True)
+    assert find_ball(depth_b, obj_b, hand_b, INTR) is None
+    far = centre + np.array([400.0, 0.0, 0.0])
+    depth_f, hand_f, obj_f = _scene(far)
+    assert find_ball(depth_f, obj_f, hand_f, INTR) is None
+    assert find_ball(depth, obj, np.zeros_like(hand), INTR) is None  # no hand
+
+
+def _pose(t, w):
+    """Palm centre (3,) and rotation for a translation and rotation vector."""
+    return np.asarray(t, float), np.asarray(rot.exp_so3(np.asarray(w, np.float32)), float)
+
+
+def test_a_hidden_ball_moves_with_the_hand_that_holds_it():
+    """Seen, it is where the data put it; hidden, it stays, unless two fingertips touch it:
+    then it keeps its place in the palm frame; it is given to the device step while held."""
+    ball = np.array([0.0, 0.0, 1200.0, 20.0], np.float32)
+    keypoints = np.zeros((21, 3))
+    keypoints[:] = [500.0, 0.0, 1200.0]  # every keypoint far from the ball
+    mem = BallMemory(BallConfig())
+    palm, R = _pose([0.0, 60.0, 1200.0], [0.0, 0.0, 0.0])
+    assert mem.update(ball, palm, R, keypoints) is None and not mem.held  # seen, not held
+    # hidden, not held: it stays where it was seen
+    palm2, R2 = _pose([50.0, 60.0, 1200.0], [0.0, 0.0, 0.3])
+    assert mem.update(None, palm2, R2, keypoints) is None
+    np.testing.assert_allclose(mem.ball, ball)
+    # two fingertips on its surface (one 5 mm inside, one 10 mm outside): the hand holds it
+    keypoints[8] = ball[:3] + [0.0, 15.0, 0.0]
+    keypoints[12] = ball[:3] + [0.0, 0.0, -30.0]
+    held = mem.update(None, palm, R, keypoints)
+    assert held is not None and mem.held
+    np.testing.assert_allclose(held, ball)
+    # held and seen: given, from the data
+    seen = ball + np.array([1.0, 0.0, 0.0, 0.0], np.float32)
+    np.testing.assert_allclose(mem.update(seen, palm, R, keypoints), seen)
+    mem.update(ball, palm, R, keypoints)
+    # the hand moves and turns with it hidden: the ball keeps its place in the palm frame
+    palm3, R3 = _pose([30.0, 80.0, 1150.0], [0.2, -0.1, 0.5])
+    tips = palm3 + (R3 @ R.T @ (keypoints[[8, 12]] - palm).T).T
+    keypoints[[8, 12]] = tips
+    moved = mem.update(None, palm3, R3, keypoints)
+    expect = palm3 + R3 @ R.T @ (ball[:3] - palm)
+    np.testing.assert_allclose(moved[:3], expect, atol=1e-3)
+    assert moved[3] == ball[3]
+    # a fingertip alone is no grasp
+    keypoints[12] = [500.0, 0.0, 1200.0]
+    assert mem.update(None, palm3, R3, keypoints) is None and not mem.held
