@@ -17,6 +17,8 @@ step needs them as arrays of a shape fixed by the configuration, so we cut a squ
   pixel (row, col) is image pixel (u0 + col, v0 + row);
 * ``hand_point`` (3,) float32 mm: the hand point (previous palm while tracking, §2.1);
 * ``arm`` (3, 3) float32 mm: shoulder, elbow and wrist points of the arm fit (NaN if unknown);
+* ``ball`` (4,) float32 mm: centre and radius of the object the hand holds (the reaching
+  task's ball, ``jaxhand.segment.ball``: seen, or remembered while hidden), NaN otherwise;
 * ``n_points`` int32: number of hand pixels; ``ok`` bool: False when there is no usable data
   (the step then keeps its prediction and flags the frame, as for the thesis's frame 531).
 
@@ -48,6 +50,7 @@ class HandObservation(eqx.Module):
     origin: jax.Array
     hand_point: jax.Array
     arm: jax.Array
+    ball: jax.Array
     n_points: jax.Array
     ok: jax.Array
 
@@ -85,6 +88,7 @@ def make_observation(
     intrinsics: Intrinsics,
     *,
     arm=None,
+    ball=None,
     crop_size: int = DEFAULT_CROP_SIZE,
     min_points: int = 20,
 ) -> HandObservation:
@@ -121,6 +125,7 @@ def make_observation(
         origin=jnp.asarray([u0, v0], jnp.int32),
         hand_point=jnp.asarray(hp, jnp.float32),
         arm=jnp.asarray(arm_arr.reshape(3, 3)),
+        ball=jnp.asarray(np.full(4, np.nan) if ball is None else ball, jnp.float32).reshape(4),
         n_points=jnp.asarray(n, jnp.int32),
         ok=jnp.asarray(n >= min_points),
     )

@@ -7,6 +7,8 @@ Layout of ``OUT/`` (radians and millimetres, camera frame; one row per tracked f
     keypoints.npy   float32 (T, 21, 3); row i is the recording's i-th frame, NaN until tracked
     arm.csv         frame, time, shoulder_x.., elbow_x.., wrist_x.., elbow_flexion
     quality.csv     frame, time, the quality figures and flags of each frame
+    ball.csv        frame, time, ball_x, _y, _z, ball_radius, ball_seen, ball_held: the
+                    reaching task's ball (``segment.ball``; empty before one is seen)
     parts.npz       centre (T, 16, 3), rotation (T, 16, 3, 3), frame (T,): the 16 part poses
     run.json        configuration, versions, timings, how far the run got
 
@@ -39,6 +41,8 @@ ARM_COLUMNS: tuple[str, ...] = tuple(
     f"{p}_{c}" for p in ("shoulder", "elbow", "wrist") for c in "xyz"
 ) + ("elbow_flexion",)
 ANGLE_FILE_COLUMNS: tuple[str, ...] = (*H.ANGLE_COLUMNS, "elbow_flexion")
+BALL_COLUMNS: tuple[str, ...] = ("ball_x", "ball_y", "ball_z", "ball_radius", "ball_seen",
+                                 "ball_held")  # fmt: skip
 
 
 def elbow_flexion(arm) -> float:
@@ -155,6 +159,7 @@ class ResultWriter:
             "keypoints": _Csv(self.out / "keypoints.csv", KEYPOINT_COLUMNS, resume, keep),
             "arm": _Csv(self.out / "arm.csv", ARM_COLUMNS, resume, keep),
             "quality": _Csv(self.out / "quality.csv", self.quality_columns, resume, keep),
+            "ball": _Csv(self.out / "ball.csv", BALL_COLUMNS, resume, keep),
         }
         self.run = dict(previous) | dict(run or {})
         self.run["n_frames"] = self.n_frames
@@ -175,8 +180,12 @@ class ResultWriter:
         angles,
         arm,
         quality: Mapping[str, float],
+        ball=None,
+        ball_seen: bool = False,
     ) -> None:
-        """Record the result of the recording's ``position``-th frame (file index ``frame``)."""
+        """Record the result of the recording's ``position``-th frame (file index ``frame``);
+        ``ball`` (4,) the ball's centre and radius (None or NaN: none known), ``ball_seen``
+        whether this frame's data showed it (else it is remembered)."""
         if position != self.done:
             raise ValueError(
                 f"frames must be written in order: expected {self.done}, got {position}"
@@ -195,6 +204,9 @@ class ResultWriter:
         self._csv["keypoints"].write(frame, t, kp.reshape(-1))
         self._csv["arm"].write(frame, t, [*arm.reshape(-1), flex])
         self._csv["quality"].write(frame, t, [quality[c] for c in self.quality_columns])
+        b = np.full(4, np.nan) if ball is None else np.asarray(ball, float).reshape(4)
+        held = int(quality.get("ball_held", 0))
+        self._csv["ball"].write(frame, t, [*b, int(bool(ball_seen)), held])
         self.done = position + 1
         self.run["frames_done"] = self.done
         self._write_run()  # last: a frame counts as done once every file has it

@@ -113,15 +113,18 @@ def track_recording(
     start = writer.done
     if start > 0:  # resume: replay the host segmentation, restart from the last pose written
         centres = np.load(Path(out) / ".parts_centre.npy", mmap_mode="r")
+        rotations = np.load(Path(out) / ".parts_rotation.npy", mmap_mode="r")
         palm = [np.asarray(state.parts.centre[0], np.float32)]  # palm before each position
         palm += [np.asarray(centres[i, 0], np.float32) for i in range(start)]
         no_data = _read_quality(Path(out) / "quality.csv")["no_data"]
         velocity = [np.zeros(3, np.float32)] + [
             palm_velocity(palm[i], palm[i - 1], bool(no_data[i - 1])) for i in range(1, start + 1)
         ]
+        previous = state.parts  # the pose each frame was tracked from
         for position in range(start):  # the hand point each frame had (tracker.step)
             hand_point = palm[position] + np.float32(config.prediction) * velocity[position]
-            tracker.replay_segmentation(rec[position], hand_point)
+            tracker.replay_segmentation(rec[position], hand_point, previous)
+            previous = H.PartPoses(np.asarray(centres[position]), np.asarray(rotations[position]))
         centre, rotation = writer.last_parts()
         state = HandState.from_parts(H.PartPoses(centre, rotation), tracker.shape,
                                      velocity=velocity[start])  # fmt: skip
@@ -134,7 +137,8 @@ def track_recording(
         for result in tracker.track(rec, state=state, start=start, stop=n):
             writer.write(result.position, result.frame, result.time, centre=result.centre,
                          rotation=result.rotation, keypoints=result.keypoints,
-                         angles=result.angles, arm=result.arm, quality=result.quality)  # fmt: skip
+                         angles=result.angles, arm=result.arm, quality=result.quality,
+                         ball=result.ball, ball_seen=result.ball_seen)  # fmt: skip
             if first_device is None:
                 first_device = result.quality["device_ms"]  # includes compilation
             else:

@@ -1,6 +1,7 @@
 """The tracker: Algorithm 3 end to end on a recording, as researchers use it.
 
     frame ─► host segmentation (OpenCV, §2.2–2.3) ─► HandObservation
+          (+ the ball the hand holds: ``segment.ball.BallMemory``, from the last pose)
           ─► device step (JAX, §2.4–2.7, one jitted function) ─► part poses, angles
           ─► quality on the host (outlier share of Fig. 3.1, residual) ─► FrameResult
 
@@ -27,6 +28,7 @@ from jaxhand import hand as H
 from jaxhand.camera import Intrinsics, backproject
 from jaxhand.hypotheses import HypothesisConfig
 from jaxhand.segment import SegmentConfig, Segmenter
+from jaxhand.segment.ball import BallMemory
 from jaxhand.step import StepConfig, device_step
 
 __all__ = [
@@ -41,6 +43,9 @@ __all__ = [
 
 MAX_MOVE_MM = 100.0
 """The largest palm displacement per frame the motion prediction extrapolates (mm)."""
+
+
+_keypoints = jax.jit(H.keypoints)
 
 
 def palm_velocity(palm, previous_palm, no_data: bool) -> np.ndarray:
@@ -64,6 +69,7 @@ QUALITY_COLUMNS = (
     "refined",
     "refine_cost_before",
     "refine_cost",
+    "ball_held",
     "low_quality",
     "host_ms",
     "device_ms",
@@ -172,7 +178,10 @@ class FrameResult:
     ``centre`` (16, 3) and ``rotation`` (16, 3, 3) the part poses; ``keypoints`` (21, 3);
     ``angles`` (15, 3) (f, a, t) per joint (``hand.ANGLE_COLUMNS`` order) and ``valid`` (15,);
     ``arm`` (3, 3) shoulder, elbow, wrist (NaN if the arm fit failed); ``quality`` the figures
-    of ``QUALITY_COLUMNS``; ``flags`` the names of the flags that are set.
+    of ``QUALITY_COLUMNS``; ``flags`` the names of the flags that are set; ``ball`` (4,) the
+    reaching task's ball (centre, radius; NaN before one is seen) and ``ball_seen`` whether
+    this frame showed it (else it is remembered: where it was, or moved with the hand holding
+    it, ``quality["ball_held"]``).
     """
 
     position: int
@@ -186,6 +195,8 @@ class FrameResult:
     arm: np.ndarray
     quality: dict
     flags: tuple[str, ...]
+    ball: np.ndarray = dataclasses.field(default_factory=lambda: np.full(4, np.nan))
+    ball_seen: bool = False
 
     def angle(self, name: str) -> float:
         """One angle by its DESIGN.md column name, e.g. ``index_mcp_flexion``."""
@@ -219,6 +230,7 @@ class Tracker:
         self.limits = H.JointLimits.default() if limits is None else limits
         self.segmenter: Segmenter | None = None
         self.intrinsics: Intrinsics | None = None
+        self.ball = BallMemory(self.config.segment.ball)
 
     # ------------------------------------------------------------------ initialisation
 
@@ -251,6 +263,7 @@ class Tracker:
 
     def _new_segmenter(self, intrinsics: Intrinsics, init_keypoints=None) -> None:
         self.intrinsics = intrinsics
+        self.ball = BallMemory(self.config.segment.ball)
         self.segmenter = Segmenter(
             intrinsics,
             config=self.config.segment,
@@ -262,10 +275,23 @@ class Tracker:
         self.segmenter.rng = np.random.default_rng([self.config.seed, int(frame.index)])
         return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float))
 
-    def replay_segmentation(self, frame, hand_point) -> None:
+    def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None):
         """Run only the host segmentation of an already tracked frame, to bring the segmenter's
-        memory (table plane, arm) to where an uninterrupted run has it (used by resume)."""
-        self._segment(frame, hand_point)
+        memory (table plane, arm) and the ball's to where an uninterrupted run has them (used by
+        resume); ``previous`` the part poses the frame was tracked from (the ball's memory
+        needs them)."""
+        seg = self._segment(frame, hand_point)
+        if previous is not None:
+            self._held_ball(seg, previous)
+
+    def _held_ball(self, seg, previous: H.PartPoses):
+        """The segmentation's observation with the ball the hand holds (``BallMemory``)."""
+        centre, rotation = np.asarray(previous.centre), np.asarray(previous.rotation)
+        kp = np.asarray(_keypoints(H.PartPoses(jnp.asarray(centre), jnp.asarray(rotation)),
+                                   self.shape))  # fmt: skip
+        ball = self.ball.update(seg.ball, centre[0], rotation[0], kp)
+        nan = np.full(4, np.nan, np.float32)
+        return dataclasses.replace(seg.observation, ball=jnp.asarray(nan if ball is None else ball))
 
     # ------------------------------------------------------------------ one frame
 
@@ -275,14 +301,19 @@ class Tracker:
         The hand point for segmentation is the previous palm (§2.1's replacement, see
         ``jaxhand.segment.hand_points``). Never raises for bad frame data: a frame without
         depth near the hand keeps the previous pose and is flagged ``no_data``.
+
+        Like the segmenter's memory (table plane, arm), the tracker's ``ball``
+        (``BallMemory``) carries over from frame to frame: where the reaching task's ball is,
+        and whether the last pose holds it (quality column ``ball_held``).
         """
         if self.segmenter is None:
             raise RuntimeError("call Tracker.prepare(recording) (or track) before step")
         t0 = time.perf_counter()
         prev = state.predicted(self.config.prediction)
         seg = self._segment(frame, prev.centre[0])
+        obs = self._held_ball(seg, state.parts)
         t1 = time.perf_counter()
-        dev = device_step(prev, state.angles, seg.observation, self.shape, self.limits,
+        dev = device_step(prev, state.angles, obs, self.shape, self.limits,
                           self.intrinsics, self.config.step, state.parts)  # fmt: skip
         out = jax.device_get(dev)
         t2 = time.perf_counter()
@@ -309,6 +340,7 @@ class Tracker:
             "refined": int(bool(out.refined)),
             "refine_cost_before": float(out.refine_cost_before),
             "refine_cost": float(out.refine_cost),
+            "ball_held": int(self.ball.held),
             "low_quality": int(low),
             "host_ms": 1e3 * ((t1 - t0) + (t3 - t2)),
             "device_ms": 1e3 * (t2 - t1),
@@ -332,6 +364,8 @@ class Tracker:
             arm=arm,
             quality=quality,
             flags=flags,
+            ball=np.full(4, np.nan) if self.ball.ball is None else self.ball.ball.copy(),
+            ball_seen=seg.ball is not None,
         )
         velocity = palm_velocity(centre[0], state.parts.centre[0], no_data)
         return HandState(dev.parts, dev.angles, velocity), result  # stays on the device

@@ -24,6 +24,8 @@ def _frame(i):
         angles=rng.normal(size=(15, 3)),
         arm=np.array([[0, -300, 1500], [0, 0, 1500], [250, 0, 1500.0]]),
         quality={"outlier_share": 0.1 * i, "mean_residual_mm": 2.0, "no_data": i == 3},
+        ball=None if i < 2 else [10.0 * i, 0.0, 1200.0, 22.0],
+        ball_seen=i == 2,
     )
 
 
@@ -37,7 +39,7 @@ def _run(out, frames, *, resume=False):
 
 
 def _files(out):
-    names = ["angles.csv", "keypoints.csv", "arm.csv", "quality.csv", "keypoints.npy"]
+    names = ["angles.csv", "keypoints.csv", "arm.csv", "quality.csv", "ball.csv", "keypoints.npy"]
     data = {n: (out / n).read_bytes() for n in names}
     z = np.load(out / "parts.npz")
     data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
@@ -51,6 +53,12 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path):
     assert run["frames_done"] == 4
     _run(tmp_path / "b", range(6), resume=True)
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
+    with (tmp_path / "a" / "ball.csv").open() as f:  # no ball known, then one seen, then kept
+        rows = list(csv.reader(f))
+    assert rows[0] == ["frame", "time", "ball_x", "ball_y", "ball_z", "ball_radius",
+                       "ball_seen", "ball_held"]  # fmt: skip
+    assert rows[1][2:] == ["", "", "", "", "0", "0"]
+    assert rows[3][2:] == ["20", "0", "1200", "22", "1", "0"] and rows[4][6] == "0"
 
 
 def test_rows_written_as_frames_finish(tmp_path):

@@ -83,7 +83,7 @@ def test_frame_of_zeros_is_flagged_not_fatal(recording):
 
 
 def _result_files(out):
-    names = ["angles.csv", "keypoints.csv", "arm.csv", "keypoints.npy"]
+    names = ["angles.csv", "keypoints.csv", "arm.csv", "ball.csv", "keypoints.npy"]
     data = {n: (out / n).read_bytes() for n in names}
     z = np.load(out / "parts.npz")
     data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
@@ -95,19 +95,24 @@ def _result_files(out):
     return data
 
 
-def test_interrupted_and_resumed_equals_uninterrupted(recording, tmp_path, monkeypatch):
-    track_recording(recording, tmp_path / "a", config=CONFIG, progress=False)
+def _interrupted_run(recording, out, config, monkeypatch, at: int) -> None:
+    """Track into ``out`` with a Ctrl-C during frame ``at``."""
     step = Tracker.step
 
     def interrupted(self, state, frame, *, position=None):
-        if position == 3:
-            raise KeyboardInterrupt  # Ctrl-C during the fourth frame
+        if position == at:
+            raise KeyboardInterrupt
         return step(self, state, frame, position=position)
 
     monkeypatch.setattr(Tracker, "step", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        track_recording(recording, tmp_path / "b", config=CONFIG, progress=False)
+        track_recording(recording, out, config=config, progress=False)
     monkeypatch.setattr(Tracker, "step", step)
+
+
+def test_interrupted_and_resumed_equals_uninterrupted(recording, tmp_path, monkeypatch):
+    track_recording(recording, tmp_path / "a", config=CONFIG, progress=False)
+    _interrupted_run(recording, tmp_path / "b", CONFIG, monkeypatch, 3)  # the fourth frame
     assert len((tmp_path / "b" / "angles.csv").read_text().splitlines()) == 1 + 3
     run = track_recording(recording, tmp_path / "b", config=CONFIG, resume=True, progress=False)
     assert run["frames_done"] == FRAMES
@@ -156,17 +161,7 @@ def test_resumed_run_with_prediction_equals_uninterrupted(recording, tmp_path, m
     uninterrupted one."""
     a = track_recording(recording, tmp_path / "a", config=PREDICTED, progress=False)
     assert a["config"]["prediction"] == 1.0
-    step = Tracker.step
-
-    def interrupted(self, state, frame, *, position=None):
-        if position == 4:
-            raise KeyboardInterrupt
-        return step(self, state, frame, position=position)
-
-    monkeypatch.setattr(Tracker, "step", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        track_recording(recording, tmp_path / "b", config=PREDICTED, progress=False)
-    monkeypatch.setattr(Tracker, "step", step)
+    _interrupted_run(recording, tmp_path / "b", PREDICTED, monkeypatch, 4)
     track_recording(recording, tmp_path / "b", config=PREDICTED, resume=True, progress=False)
     assert _result_files(tmp_path / "a") == _result_files(tmp_path / "b")
     plain = tmp_path / "plain"  # and the prediction does change the result
@@ -200,3 +195,33 @@ def test_refinement_runs_is_recorded_and_stays_within_its_stated_error(recording
     gt = recording.groundtruth_keypoints()
     err = np.linalg.norm(kp - gt[: len(kp)], axis=-1).mean(axis=-1)
     assert err.mean() < REFINED_ERROR_MM, err
+
+
+@pytest.fixture(scope="module")
+def reach(tmp_path_factory):
+    """The whole reach in 30 frames: the ball on the table, grasped from frame ~15."""
+    path = tmp_path_factory.mktemp("rec") / "reach"
+    make_recording("reach", path, frames=30, seed=0)
+    return open_recording(path)
+
+
+def test_the_held_ball_is_remembered_across_a_resume(reach, tmp_path, monkeypatch):
+    """The tracker finds the reaching task's ball and notes the frames the hand holds it
+    (``ball_held``); the ball's memory is rebuilt on resume, so a run interrupted while the
+    hand holds the ball and resumed gives the same files as an uninterrupted one."""
+    config = dataclasses.replace(REFINED, prediction=1.0)
+    a = tmp_path / "a"
+    track_recording(reach, a, config=config, progress=False)
+    rows = (a / "quality.csv").read_text().splitlines()
+    col = rows[0].split(",").index("ball_held")
+    held = np.array([int(r.split(",")[col]) for r in rows[1:]])
+    assert held.sum() >= 3, held  # the hand holds the ball for a few frames at least
+    ball = np.genfromtxt(a / "ball.csv", delimiter=",", names=True)
+    assert np.array_equal(ball["ball_held"], held)
+    assert ball["ball_seen"].sum() >= 5  # on the table before the grasp, at least
+    seen = ball["ball_seen"] == 1
+    assert np.all(np.abs(ball["ball_radius"][seen] - 22.0) < 3.0)  # the synthetic ball: 22 mm
+    stop = int(np.flatnonzero(held)[1]) + 1  # interrupt while it is held
+    _interrupted_run(reach, tmp_path / "b", config, monkeypatch, stop)
+    track_recording(reach, tmp_path / "b", config=config, resume=True, progress=False)
+    assert _result_files(a) == _result_files(tmp_path / "b")
