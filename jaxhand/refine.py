@@ -36,7 +36,21 @@ mis-segmented pixel cannot drag the hand):
   thumb hidden behind a ball onto the visible fingers (``reach``, frames 95–135). Outside the
   observation's crop nothing is known and the term is 0;
 * **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
-* **temporal** — wrist position, palm rotation and free angles against the previous frame's.
+* **temporal** — wrist position, palm rotation and free angles against the previous frame's;
+* **contact** — while the hand holds a ball (``HandObservation.ball``: found, and remembered
+  while hidden, on the host: ``jaxhand.segment.ball``), the tip of each digit the
+  previous pose showed little of (``visible_share`` under ``contact_visible``: hidden by the
+  hand itself or by the ball) lies on the ball's surface (its distance to it, scale
+  ``contact_sigma_mm``), and a hidden thumb's tip at the surface point opposite the fingertips
+  that touch the ball (a grasp's opposition: the thumb closes round the ball from the other
+  side). The term reaches the digits' angles only (the wrist and palm enter it through
+  ``stop_gradient``): the ball places a hidden digit on the hand, and must not drag the hand,
+  whose place the data know better than a remembered ball's. (The starts below are compared
+  with the term: a flexion level can then carry a hidden digit to the ball. Comparing them
+  without it was measured mixed: ``reach`` 12.8 mm instead of 5.7, subject 1 15.2 instead
+  of 19.7 — single chaotic runs.) Without the term a thumb that closes round the ball out of
+  sight stays where it was last seen, 75–90 mm from the truth (``reach``, frames 94–135; the
+  thumb shows no pixel from 92 to 138).
 
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
@@ -105,7 +119,9 @@ class RefineConfig:
     then try each digit at each flexion of ``reopen_levels`` (``open_angles``) and keep it so
     where the objective falls, except a digit whose ``occluded_share`` exceeds
     ``reopen_occluded`` (None: every digit; the rule needs ``occluder_margin_mm``, and is off
-    without it).
+    without it); ``contact_sigma_mm`` the scale of the contact term (module doc; None: off),
+    ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
+    ``contact_touch_mm`` how close to the ball's surface a fingertip touches it.
     """
 
     steps: int = 8
@@ -125,6 +141,9 @@ class RefineConfig:
     reopen: bool = True
     reopen_levels: tuple[float, ...] = (0.0, 0.6, 1.2)
     reopen_occluded: float | None = 0.5
+    contact_sigma_mm: float | None = 5.0
+    contact_visible: float = 0.5
+    contact_touch_mm: float = 15.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -138,6 +157,10 @@ class RefineConfig:
             sig = sig + (self.occluder_margin_mm,)
         if self.reopen_occluded is not None and not 0.0 <= self.reopen_occluded <= 1.0:
             raise ValueError("reopen_occluded is a share: between 0 and 1, or None")
+        if not 0.0 <= self.contact_visible <= 1.0:
+            raise ValueError("contact_visible is a share: between 0 and 1")
+        if self.contact_sigma_mm is not None:
+            sig = sig + (self.contact_sigma_mm,)
         if not all(s > 0 for s in sig):
             raise ValueError("every sigma and the robust scale must be positive")
 
@@ -231,6 +254,7 @@ class _Data(eqx.Module):
     silhouette: jax.Array  # (S, S) distance (px) of each crop pixel to the nearest hand pixel
     scene: jax.Array  # (S, S) observed depth of every crop pixel (0: none)
     origin: jax.Array  # (2,) crop origin (u0, v0)
+    ball: jax.Array  # (4,) the held ball's centre and radius (NaN: none)
 
 
 def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int = 0) -> _Data:
@@ -251,7 +275,7 @@ def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int
     sil = jnp.linalg.norm((grid - obs.nearest).astype(jnp.float32), axis=-1)
     weight = (top > 0).astype(jnp.float32)
     return _Data(points, rays[:, 0], rays[:, 1], jnp.where(weight > 0, z, 1.0), weight, sil,
-                 obs.scene, obs.origin)  # fmt: skip
+                 obs.scene, obs.origin, obs.ball)  # fmt: skip
 
 
 def _bilinear(img, r, c):
@@ -275,10 +299,25 @@ class _Prior(eqx.Module):
     wrist: jax.Array
     rotation: jax.Array
     angles: jax.Array  # (21,) free angles
+    contact: jax.Array  # (5,) bool: the digits whose tip must touch the held ball
+    opposed: jax.Array  # (3,) where a hidden thumb's tip opposes the fingers (NaN: nowhere)
 
     @classmethod
-    def of(cls, pose: H.KinematicPose) -> _Prior:
-        return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles))
+    def of(cls, pose: H.KinematicPose, contact=None, opposed=None) -> _Prior:
+        contact = jnp.zeros(5, bool) if contact is None else contact
+        opposed = jnp.full(3, jnp.nan) if opposed is None else opposed
+        return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles), contact, opposed)
+
+
+def _front_surface(parts: H.PartPoses, shape: H.HandShape, data: _Data, intr: Intrinsics, step):
+    """On a grid of every ``step``-th crop pixel: each part's rendered depth (16, G), the front
+    part and depth (G,), and the scene's depth there (G,)."""
+    S = data.scene.shape[0]
+    g = jnp.arange(0, S, step)
+    rows, cols = (a.ravel() for a in jnp.meshgrid(g, g, indexing="ij"))
+    rays = pixel_rays_jax(cols + data.origin[0], rows + data.origin[1], intr)
+    d = R.part_depths(rays[:, 0], rays[:, 1], parts, shape)  # (16, G)
+    return d, jnp.argmin(d, axis=0), jnp.min(d, axis=0), data.scene[rows, cols]
 
 
 def occluded_share(
@@ -294,19 +333,36 @@ def occluded_share(
     scene shows something more than ``margin_mm`` in front of it: a digit hidden by what the
     model does not contain (a held ball, the other hand), not by its own hand. 0 for a digit
     the model does not show."""
-    S = data.scene.shape[0]
-    g = jnp.arange(0, S, step)
-    rows, cols = (a.ravel() for a in jnp.meshgrid(g, g, indexing="ij"))
-    rays = pixel_rays_jax(cols + data.origin[0], rows + data.origin[1], intr)
-    d = R.part_depths(rays[:, 0], rays[:, 1], parts, shape)  # (16, G)
-    front, depth = jnp.argmin(d, axis=0), jnp.min(d, axis=0)
-    scene = data.scene[rows, cols]
+    _, front, depth, scene = _front_surface(parts, shape, data, intr, step)
     shown = jnp.isfinite(depth) & (front > 0)
     hidden = shown & (scene > 0) & (scene < depth - margin_mm)
     digit = (front - 1) // 3  # parts 1 + 3k … 3 + 3k are digit k
     n = jnp.stack([jnp.sum(shown & (digit == k)) for k in range(5)])
     h = jnp.stack([jnp.sum(hidden & (digit == k)) for k in range(5)])
     return h / jnp.maximum(n, 1)
+
+
+def visible_share(
+    parts: H.PartPoses,
+    shape: H.HandShape,
+    data: _Data,
+    intr: Intrinsics,
+    margin_mm: float,
+    step: int = 4,
+):
+    """(5,) the share of each digit's own silhouette (its three parts rendered alone, on a grid
+    of every ``step``-th crop pixel) where it is the model's front surface and the scene shows
+    nothing more than ``margin_mm`` in front of it: how much of the digit the camera can see,
+    hidden neither by the rest of the hand nor by an object. 1 for a digit the grid misses."""
+    d, front, depth, scene = _front_surface(parts, shape, data, intr, step)
+    seen = jnp.isfinite(depth) & (front > 0) & ~((scene > 0) & (scene < depth - margin_mm))
+    digit = (front - 1) // 3
+    share = []
+    for k in range(5):
+        alone = jnp.sum(jnp.any(jnp.isfinite(d[1 + 3 * k : 4 + 3 * k]), axis=0))
+        seen_k = jnp.sum(seen & (digit == k))
+        share.append(jnp.where(alone > 0, seen_k / jnp.maximum(alone, 1), 1.0))
+    return jnp.stack(share)
 
 
 def _pose(params, base_rotation):
@@ -350,7 +406,22 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
     r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
-    return jnp.concatenate([r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang])
+    r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang]
+    if cfg.contact_sigma_mm is not None:  # a hidden digit of a hand holding a ball touches it
+        # through the digits' angles only: the ball places a hidden digit on the hand, it does
+        # not move the hand (whose place the data know better than the remembered ball's)
+        fixed = dict(params, wrist=jax.lax.stop_gradient(params["wrist"]),
+                     w=jax.lax.stop_gradient(params["w"]))  # fmt: skip
+        tips = H.keypoints(H.forward(_pose(fixed, base_rotation), shape), shape)
+        tips = tips[H.TIP_KEYPOINTS, :]
+        ball = jnp.where(jnp.isfinite(data.ball), data.ball, 0.0)
+        gap = jnp.sqrt(jnp.sum((tips - ball[:3]) ** 2, axis=-1) + _TINY) - ball[3]
+        r.append(jnp.where(prior.contact, gap / cfg.contact_sigma_mm, 0.0))
+        # the thumb opposes the fingers across the ball (a grasp's opposition)
+        on = prior.contact[0] & jnp.all(jnp.isfinite(prior.opposed))
+        to = jnp.where(on, tips[0] - jnp.where(on, prior.opposed, 0.0), 0.0)
+        r.append(to / cfg.contact_sigma_mm)
+    return jnp.concatenate(r)
 
 
 # the free angles (hand.FREE_DOF, row-major) of each digit: thumb CMC f, a, t, MCP, IP; then
@@ -367,6 +438,20 @@ def open_angles(free, digit: int, level: float = 0.0):
     idx = np.asarray(DIGIT_FREE[digit])
     flex = idx[list(_FLEXIONS)] if digit == 0 else idx[[0, 2, 3]]
     return free.at[flex].set(level)
+
+
+def _opposed(tips, ball, cfg):
+    """(3,) the point of the ball's surface opposite the fingertips (1–4) that touch it — within
+    ``contact_touch_mm`` of its surface — seen from its centre; NaN when none touches."""
+    c, r = ball[:3], ball[3]
+    fingers = tips[1:]
+    gap = jnp.abs(jnp.linalg.norm(fingers - c, axis=-1) - r)
+    touch = (gap < cfg.contact_touch_mm) & jnp.all(jnp.isfinite(ball))
+    mean = jnp.sum(jnp.where(touch[:, None], fingers, 0.0), axis=0) / jnp.maximum(jnp.sum(touch), 1)
+    away = c - mean
+    norm = jnp.linalg.norm(away)
+    ok = jnp.any(touch) & (norm > 1e-3)
+    return jnp.where(ok, c + r * away / jnp.where(ok, norm, 1.0), jnp.nan)
 
 
 def _params_from(pose: H.KinematicPose, base_rotation):
@@ -389,7 +474,13 @@ def refine(
     data = sample_data(obs, intr, cfg.n_points, cfg.seed)
     pose0, _ = H.inverse(parts, shape)
     prev_pose, _ = H.inverse(previous, shape)
-    prior = _Prior.of(prev_pose)
+    contact = opposed = None
+    if cfg.contact_sigma_mm is not None:  # the digits the previous pose showed little of
+        margin = 1e9 if cfg.occluder_margin_mm is None else cfg.occluder_margin_mm
+        hidden = visible_share(previous, shape, data, intr, margin) < cfg.contact_visible
+        contact = hidden & jnp.all(jnp.isfinite(obs.ball))
+        opposed = _opposed(H.keypoints(previous, shape)[H.TIP_KEYPOINTS, :], obs.ball, cfg)
+    prior = _Prior.of(prev_pose, contact, opposed)
     base = pose0.palm_rotation
     args = (data, prior)
 

@@ -262,6 +262,10 @@ def test_config_rejects_bad_values():
         RF.RefineConfig(occluded_robust=0.0)
     with pytest.raises(ValueError):
         RF.RefineConfig(reopen_occluded=1.5)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(contact_visible=-0.1)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(contact_sigma_mm=0.0)
 
 
 # the refinement before it knew about occluders: the silhouette holds every axis sample onto
@@ -382,6 +386,16 @@ def test_occluded_share_sees_an_object_not_the_hand_itself():
                for k in range(5)]  # fmt: skip
         np.testing.assert_allclose(share, ref, atol=0.02)
         assert share[0] > 0.9 and np.all(share[1:] < 0.5), share  # the object overlaps a little
+        # the visible share: of each digit's own silhouette, what is front and not behind it
+        vis = np.asarray(RF.visible_share(parts, SHAPE, RF.sample_data(covered, INTR, 64),
+                                          INTR, 15.0))  # fmt: skip
+        seen = shown & ~((scene > 0) & (scene < depth - 15.0))
+        ref = []
+        for k in range(5):
+            alone = np.isfinite(sub[1 + 3 * k : 4 + 3 * k]).any(0).sum()
+            ref.append(1.0 if alone == 0 else (seen & ((front - 1) // 3 == k)).sum() / alone)
+        np.testing.assert_allclose(vis, ref, atol=0.02)
+        assert vis[0] < 0.1 and vis[1:].max() > 0.5, vis  # the covered thumb is not seen
 
 
 def test_a_finger_folded_reopens_to_the_flexion_that_explains_it():
@@ -431,3 +445,49 @@ def test_a_digit_behind_an_object_is_not_reopened():
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         errs[occ] = e[5:9].mean()
     assert errs[0.5] > 15.0 and errs[None] < 3.0, errs
+
+
+def test_opposed_point_lies_across_the_ball_from_the_touching_fingers():
+    """NumPy: the surface point of the ball opposite the mean of the fingertips within
+    ``contact_touch_mm`` of its surface; NaN when no fingertip touches or no ball is held."""
+    rng = np.random.default_rng(3)
+    c, r = np.array([10.0, -5.0, 1200.0]), 20.0
+    tips = c + rng.normal(0, 80.0, (5, 3))  # far from the ball
+    touching = c + r * np.array([[1.0, 0.0, 0.0], [0.8, 0.6, 0.0]]) + [[5.0, 0, 0], [0, -8.0, 0]]
+    tips[[1, 3]] = touching
+    ball = jnp.asarray([*c, r], jnp.float32)
+    got = np.asarray(RF._opposed(jnp.asarray(tips, jnp.float32), ball, CFG))
+    u = c - touching.mean(0)
+    np.testing.assert_allclose(got, c + r * u / np.linalg.norm(u), atol=1e-3)
+    assert np.isnan(np.asarray(RF._opposed(jnp.asarray(c + 300.0 + tips * 0), ball, CFG))).all()
+    none = jnp.full(4, jnp.nan)
+    assert np.isnan(np.asarray(RF._opposed(jnp.asarray(tips, jnp.float32), none, CFG))).all()
+
+
+def test_a_hidden_digit_touches_the_held_ball():
+    """The thumb, flexed in truth, hidden behind an object (as the ball hides it in a grasp),
+    starts straight: nothing in the data moves it. Given the ball the hand holds (its surface
+    through the true thumb tip, no finger touching it), the thumb's tip ends on the ball;
+    with no ball given it stays where it started. (One compiled refinement: the ball is
+    data.)"""
+    truth = _pose(20, spread=0.15)
+    free = H.free_angles(truth.angles)
+    truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 0, 0.5)))
+    start = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(
+        RF.open_angles(free, 0, 0.0))), SHAPE)  # fmt: skip
+    obs, parts = _cover_thumb(truth)
+    kp_true = np.asarray(H.keypoints(parts, SHAPE))
+    tip = kp_true[4]
+    out_dir = tip - np.asarray(parts.centre[0])
+    centre = tip + 20.0 * out_dir / np.linalg.norm(out_dir)  # beyond the tip, touching it
+    res = {}
+    for name, ball in (("ball", [*centre, 20.0]), ("none", [np.nan] * 4)):
+        o = dataclasses.replace(obs, ball=jnp.asarray(ball, jnp.float32))
+        out = _refine(start, start, o, SHAPE, LIMITS, INTR, CFG)
+        kp = np.asarray(H.keypoints(out.parts, SHAPE))
+        res[name] = (abs(np.linalg.norm(kp[4] - centre) - 20.0), np.linalg.norm(kp[4] - tip))
+    kp0 = np.asarray(H.keypoints(start, SHAPE))
+    # from 96 mm off in one step: a flexion level brings the thumb near the ball, LM onto it;
+    # with no ball the tip does not move
+    assert res["ball"][0] < 5.0 and res["none"][0] > 50.0, res
+    assert res["ball"][1] < 0.5 * np.linalg.norm(kp0[4] - tip), (res, kp0[4] - tip)
