@@ -172,10 +172,39 @@ def test_arm_fit_that_cuts_the_palm_is_not_trusted(monkeypatch):
     assert "arm_cuts_palm" in r.flags and r.ok
     assert (r.hand_mask & s["hand"]).sum() > 0.9 * s["hand"].sum()  # the hand is kept
     assert not np.isfinite(np.asarray(r.observation.arm)).any() and seg.last_arm is None
-    off = Segmenter(KINECT_V1, config=SegmentConfig(arm_keep=0.0), skin=SKIN, seed=0)
-    r0 = off.segment(f, hand_point=s["palm"])  # without the check: the sliver
+    off = Segmenter(KINECT_V1, config=SegmentConfig(arm_keep=0.0, wrist_slack_mm=None),
+                    skin=SKIN, seed=0)  # fmt: skip
+    r0 = off.segment(f, hand_point=s["palm"])  # without the checks: the sliver
     assert "arm_cuts_palm" not in r0.flags
     assert (r0.hand_mask & s["hand"]).sum() < 0.6 * s["hand"].sum()
+
+
+def test_a_wrist_fitted_into_the_palm_is_cut_behind_the_hand_point(monkeypatch):
+    """An arm fit right but for its wrist, 40 mm into the palm (RANSAC ends the forearm
+    there now and then). With the keep check loosened (``arm_keep`` 0.3: the fit is used)
+    the cut moves to ``palm_offset_mm`` behind the hand point and the palm's base is kept;
+    the arm is still reported. Without the rule (``wrist_slack_mm=None``) the base is lost."""
+    import jaxhand.segment.pipeline as pipeline
+
+    s = seated_scene(distance=1300.0)
+    f = _frame(s)
+    real_fit = pipeline.fit_arm
+
+    def short_fit(*args, **kwargs):
+        arm = real_fit(*args, **kwargs)
+        return dataclasses.replace(arm, wrist=arm.wrist + 40.0 * arm.lower_dir)
+
+    monkeypatch.setattr(pipeline, "fit_arm", short_fit)
+    cfg = SegmentConfig(arm_keep=0.3)
+    r = Segmenter(KINECT_V1, config=cfg, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    assert "wrist_in_palm" in r.flags and "arm_cuts_palm" not in r.flags and r.ok
+    assert _iou(r.hand_mask, s["hand"]) > 0.9
+    assert np.isfinite(np.asarray(r.observation.arm)).all()
+    off = Segmenter(KINECT_V1, config=dataclasses.replace(cfg, wrist_slack_mm=None), skin=SKIN,
+                    seed=0)  # fmt: skip
+    r0 = off.segment(f, hand_point=s["palm"])
+    assert "wrist_in_palm" not in r0.flags and "arm_cuts_palm" not in r0.flags
+    assert (r0.hand_mask & s["hand"]).sum() < 0.85 * (r.hand_mask & s["hand"]).sum()
 
 
 def test_hand_split_from_the_seed_is_kept():

@@ -77,6 +77,10 @@ class SegmentConfig:
     straight_from_shoulder: bool = False  # place a straight arm's elbow from the last shoulder
     # hand points (step 7)
     max_hand_mm: float = 230.0
+    # the wrist cut never lies nearer the hand point (the palm centre) than the arm model's
+    # palm offset less this slack: a fit whose wrist lies in the palm is cut palm_offset_mm
+    # behind the hand point instead (flag ``wrist_in_palm``; None: the fit's wrist, as the thesis)
+    wrist_slack_mm: float | None = 15.0
     arm_keep: float = 0.6  # a wrist cut keeping less than this share of the hand-point ball
     # (the hand without an arm fit) disagrees with the hand: the ball is used (Segmenter._cuts_palm)
     rescue_above_plane_mm: float = 4.0  # plane pixels this far above it, touching the hand
@@ -93,9 +97,11 @@ class SegmentResult:
     images for pictures (``plane``, ``skin_m2`` the squared Mahalanobis distance of eq. 2.1,
     ``skin``, ``skin_region``, ``region``, ``hand``); ``timings_ms`` the time of each step;
     ``flags`` what went wrong or was skipped (``empty``, ``depth_only``, ``no_plane``,
-    ``no_hand_point``, ``no_skin``, ``no_region``, ``no_arm``, ``arm_cuts_palm`` (the arm fit's
-    wrist cut keeps much less than the ball around the hand point: the hand is then that ball,
-    as without an arm), ``few_hand_points``, ``error``).
+    ``no_hand_point``, ``no_skin``, ``no_region``, ``no_arm``, ``wrist_in_palm`` (the arm
+    fit's wrist lay in the palm: the hand is cut behind the hand point instead,
+    ``Segmenter._wrist_cut``), ``arm_cuts_palm`` (the arm fit's wrist cut keeps much less than
+    the ball around the hand point: the hand is then that ball, as without an arm),
+    ``few_hand_points``, ``error``).
     ``next_hand_point`` is this frame's palm estimate (the hand point rule without a tracker);
     ``ball`` the small object found near the hand (centre, radius; :mod:`.ball`) or None."""
 
@@ -343,6 +349,12 @@ class Segmenter:
                 flags.append("arm_cuts_palm")
                 arm_ok, hand = False, ball
                 next_hp = self._follow(depth, region, hp, self._last_dir)
+            elif (wrist := self._wrist_cut(arm, hp)) is not arm.wrist:  # its wrist in the palm
+                flags.append("wrist_in_palm")
+                hand = hand_pixels(depth, region, intr, wrist=wrist, lower_dir=arm.lower_dir,
+                                   max_hand_mm=cfg.max_hand_mm)  # fmt: skip
+                if not (own_hp and arm.straight):
+                    next_hp = np.asarray(hp, float)  # the cut's wrist + palm offset
         else:
             flags.append("no_arm")
             hand = hand_pixels(depth, region, intr, hand_point=hp, max_hand_mm=cfg.max_hand_mm)
@@ -374,6 +386,22 @@ class Segmenter:
             observation=obs, flags=tuple(flags), images=images, timings_ms=t, plane=plane,
             ball=ball,
         )  # fmt: skip
+
+    def _wrist_cut(self, arm: ArmFit, hp):
+        """Where the hand pixels are cut from the arm: the fit's wrist, or ``palm_offset_mm``
+        behind the hand point along the forearm when the fit's wrist lies more than
+        ``wrist_slack_mm`` nearer the palm than that. A RANSAC fit sometimes ends the forearm
+        inside the palm (``flex``: 1 frame in 20, 40–58 mm from the true wrist) and its cut
+        then drops the palm's base and the thumb's (200–400 of ~1800 hand pixels). Applied to
+        a fit that passed ``_cuts_palm``: one that cuts away most of the hand (a forearm
+        fitted the wrong way round) is not used at all."""
+        cfg = self.config
+        if cfg.wrist_slack_mm is None:
+            return arm.wrist
+        offset = cfg.arm.palm_offset_mm
+        if float((np.asarray(hp) - arm.wrist) @ arm.lower_dir) >= offset - cfg.wrist_slack_mm:
+            return arm.wrist
+        return np.asarray(hp, float) - offset * np.asarray(arm.lower_dir, float)
 
     def _cuts_palm(self, depth, region, hand, hp):
         """The hand-point ball (the region within ``max_hand_mm / 2`` of the previous palm, the
