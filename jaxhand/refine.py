@@ -37,13 +37,21 @@ mis-segmented pixel cannot drag the hand):
   observation's crop nothing is known and the term is 0;
 * **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
 * **temporal** — wrist position, palm rotation and free angles against the previous frame's;
+* **coupling** — each finger's DIP flexion against ``dip_ratio`` (2/3) times its PIP flexion,
+  scale ``dip_sigma`` (10°): one tendon moves both joints, and the literature's hand models
+  couple them so (θ_DIP ≈ ⅔ θ_PIP: Rijpkema & Girard 1991, Lee & Kunii 1995). The distal
+  phalanx is short and, in a fist, hidden: without the term nothing holds its angle, and it
+  wandered to its limit or to 0 in our ``flex`` fists (index DIP 76° for a true 54°, middle
+  0–20° for 50°), putting the tip nearer the neighbour's true tip than its own (BAD as a
+  wrong finger with every tip within 40 mm: 16 of that run's 23 BAD frames).
+  A soft term: a finger whose data show its DIP otherwise keeps what the data show;
 * **contact** — while the hand holds a ball (``HandObservation.ball``: found, and remembered
   while hidden, on the host: ``jaxhand.segment.ball``), the tip of each digit the
   previous pose showed little of (``visible_share`` under ``contact_visible``: hidden by the
   hand itself or by the ball) lies on the ball's surface (its distance to it, scale
-  ``contact_sigma_mm``), and a hidden thumb's tip at the surface point opposite the fingertips
-  that touch the ball (a grasp's opposition: the thumb closes round the ball from the other
-  side). The term reaches the digits' angles only (the wrist and palm enter it through
+  ``contact_sigma_mm``), and a hidden thumb's tip at the surface point opposite the index and
+  middle fingertips that touch the ball (a grasp's opposition: the thumb closes round the ball
+  from the other side; ``_opposed``). The term reaches the digits' angles only (the wrist and palm enter it through
   ``stop_gradient``): the ball places a hidden digit on the hand, and must not drag the hand,
   whose place the data know better than a remembered ball's. (The starts below are compared
   with the term: a flexion level can then carry a hidden digit to the ball. Comparing them
@@ -121,7 +129,8 @@ class RefineConfig:
     ``reopen_occluded`` (None: every digit; the rule needs ``occluder_margin_mm``, and is off
     without it); ``contact_sigma_mm`` the scale of the contact term (module doc; None: off),
     ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
-    ``contact_touch_mm`` how close to the ball's surface a fingertip touches it.
+    ``contact_touch_mm`` how close to the ball's surface a fingertip touches it;
+    ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off).
     """
 
     steps: int = 8
@@ -144,6 +153,8 @@ class RefineConfig:
     contact_sigma_mm: float | None = 5.0
     contact_visible: float = 0.5
     contact_touch_mm: float = 15.0
+    dip_ratio: float | None = 2.0 / 3.0
+    dip_sigma: float = float(np.deg2rad(10.0))
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -161,6 +172,10 @@ class RefineConfig:
             raise ValueError("contact_visible is a share: between 0 and 1")
         if self.contact_sigma_mm is not None:
             sig = sig + (self.contact_sigma_mm,)
+        if self.dip_ratio is not None:
+            if not 0.0 <= self.dip_ratio <= 1.0:
+                raise ValueError("dip_ratio is DIP over PIP flexion: between 0 and 1, or None")
+            sig = sig + (self.dip_sigma,)
         if not all(s > 0 for s in sig):
             raise ValueError("every sigma and the robust scale must be positive")
 
@@ -407,6 +422,9 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
     r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
     r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang]
+    if cfg.dip_ratio is not None:  # a finger's DIP flexes with its PIP (tendon coupling)
+        a = params["angles"]
+        r.append((a[_DIP] - cfg.dip_ratio * a[_PIP]) / cfg.dip_sigma)
     if cfg.contact_sigma_mm is not None:  # a hidden digit of a hand holding a ball touches it
         # through the digits' angles only: the ball places a hidden digit on the hand, it does
         # not move the hand (whose place the data know better than the remembered ball's)
@@ -429,6 +447,8 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
 DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k + 5))
                    for k in range(5))  # fmt: skip
 _FLEXIONS = (0, 3, 4)  # of the thumb's five; of a finger's four: 0, 2, 3
+_PIP = np.array([DIGIT_FREE[k][2] for k in range(1, 5)])  # the fingers' PIP flexions
+_DIP = np.array([DIGIT_FREE[k][3] for k in range(1, 5)])  # and their DIP flexions
 
 
 def open_angles(free, digit: int, level: float = 0.0):
@@ -441,16 +461,23 @@ def open_angles(free, digit: int, level: float = 0.0):
 
 
 def _opposed(tips, ball, cfg):
-    """(3,) the point of the ball's surface opposite the fingertips (1–4) that touch it — within
-    ``contact_touch_mm`` of its surface — seen from its centre; NaN when none touches."""
+    """(3,) the point of the ball's surface opposite, seen from its centre, the index and
+    middle fingertips that touch it (within ``contact_touch_mm`` of its surface) — the thumb's
+    partners in a precision grasp (the "virtual finger" of Arbib, Iberall & Lyons 1985) —, or
+    the ring and little fingertips that do when neither of those does; NaN when none touches.
+    (Opposite the mean of every touching fingertip the point lay 28 and 33 mm from the true
+    thumb tip in our two ``reach`` subjects, frames 96–137, median; opposite index and middle
+    13 and 16 mm, with the true fingertips.)"""
     c, r = ball[:3], ball[3]
     fingers = tips[1:]
     gap = jnp.abs(jnp.linalg.norm(fingers - c, axis=-1) - r)
     touch = (gap < cfg.contact_touch_mm) & jnp.all(jnp.isfinite(ball))
-    mean = jnp.sum(jnp.where(touch[:, None], fingers, 0.0), axis=0) / jnp.maximum(jnp.sum(touch), 1)
+    lead = touch & jnp.array([True, True, False, False])
+    use = jnp.where(jnp.any(lead), lead, touch)
+    mean = jnp.sum(jnp.where(use[:, None], fingers, 0.0), axis=0) / jnp.maximum(jnp.sum(use), 1)
     away = c - mean
     norm = jnp.linalg.norm(away)
-    ok = jnp.any(touch) & (norm > 1e-3)
+    ok = jnp.any(use) & (norm > 1e-3)
     return jnp.where(ok, c + r * away / jnp.where(ok, norm, 1.0), jnp.nan)
 
 

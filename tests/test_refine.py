@@ -448,17 +448,20 @@ def test_a_digit_behind_an_object_is_not_reopened():
 
 
 def test_opposed_point_lies_across_the_ball_from_the_touching_fingers():
-    """NumPy: the surface point of the ball opposite the mean of the fingertips within
-    ``contact_touch_mm`` of its surface; NaN when no fingertip touches or no ball is held."""
+    """NumPy: the surface point of the ball opposite the mean of the index and middle
+    fingertips within ``contact_touch_mm`` of its surface (of the ring and little ones when
+    neither of those touches); NaN when no fingertip touches or no ball is held."""
     rng = np.random.default_rng(3)
     c, r = np.array([10.0, -5.0, 1200.0]), 20.0
     tips = c + rng.normal(0, 80.0, (5, 3))  # far from the ball
     touching = c + r * np.array([[1.0, 0.0, 0.0], [0.8, 0.6, 0.0]]) + [[5.0, 0, 0], [0, -8.0, 0]]
-    tips[[1, 3]] = touching
     ball = jnp.asarray([*c, r], jnp.float32)
-    got = np.asarray(RF._opposed(jnp.asarray(tips, jnp.float32), ball, CFG))
-    u = c - touching.mean(0)
-    np.testing.assert_allclose(got, c + r * u / np.linalg.norm(u), atol=1e-3)
+    for touch, lead in (([1, 3], [0]), ([3, 4], [0, 1]), ([1, 2], [0, 1])):
+        t = tips.copy()
+        t[touch] = touching  # tips 1, 2 index and middle; 3, 4 ring and little
+        got = np.asarray(RF._opposed(jnp.asarray(t, jnp.float32), ball, CFG))
+        u = c - touching[lead].mean(0)
+        np.testing.assert_allclose(got, c + r * u / np.linalg.norm(u), atol=1e-3)
     assert np.isnan(np.asarray(RF._opposed(jnp.asarray(c + 300.0 + tips * 0), ball, CFG))).all()
     none = jnp.full(4, jnp.nan)
     assert np.isnan(np.asarray(RF._opposed(jnp.asarray(tips, jnp.float32), none, CFG))).all()
@@ -491,3 +494,27 @@ def test_a_hidden_digit_touches_the_held_ball():
     # with no ball the tip does not move
     assert res["ball"][0] < 5.0 and res["none"][0] > 50.0, res
     assert res["ball"][1] < 0.5 * np.linalg.norm(kp0[4] - tip), (res, kp0[4] - tip)
+
+
+def test_dip_coupling_residual_matches_numpy():
+    """The coupling's residuals are (DIP − ratio·PIP)/σ of the four fingers (NumPy from the
+    free-angle layout), appended last; off, they are absent and the rest is unchanged."""
+    pose = _pose(3)
+    obs, _ = _observe(pose)
+    data = RF.sample_data(obs, INTR, CFG.n_points)
+    prior = RF._Prior.of(pose)
+    params = RF._params_from(pose, pose.palm_rotation)
+    off = dataclasses.replace(CFG, dip_ratio=None, contact_sigma_mm=None)
+    on = dataclasses.replace(off, dip_ratio=0.6, dip_sigma=0.2)
+    r_off, r_on = (np.asarray(RF.residuals(params, pose.palm_rotation, data, prior, SHAPE,
+                                           LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
+    free = np.asarray(H.free_angles(pose.angles))
+    # finger k's free angles: MCP flexion, MCP abduction, PIP, DIP at 4k+1 … 4k+4
+    want = [(free[4 * k + 4] - 0.6 * free[4 * k + 3]) / 0.2 for k in range(1, 5)]
+    assert len(r_on) == len(r_off) + 4
+    np.testing.assert_allclose(r_on[:-4], r_off, rtol=1e-6)
+    np.testing.assert_allclose(r_on[-4:], want, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(dip_ratio=1.5)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(dip_sigma=0.0)
