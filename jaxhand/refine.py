@@ -46,19 +46,19 @@ mis-segmented pixel cannot drag the hand):
   wrong finger with every tip within 40 mm: 16 of that run's 23 BAD frames).
   A soft term: a finger whose data show its DIP otherwise keeps what the data show;
 * **contact** — while the hand holds a ball (``HandObservation.ball``: found, and remembered
-  while hidden, on the host: ``jaxhand.segment.ball``), the tip of each digit the
-  previous pose showed little of (``visible_share`` under ``contact_visible``: hidden by the
-  hand itself or by the ball) lies on the ball's surface (its distance to it, scale
-  ``contact_sigma_mm``), and a hidden thumb's tip at the surface point opposite the index and
-  middle fingertips that touch the ball (a grasp's opposition: the thumb closes round the ball
-  from the other side; ``_opposed``). The term reaches the digits' angles only (the wrist and palm enter it through
+  while hidden, on the host: ``jaxhand.segment.ball``), the tip of each digit the previous pose
+  showed little of (``visible_share`` under ``contact_visible``: hidden by the hand itself or by
+  the ball) lies on the ball's surface (its distance to it, scale ``contact_sigma_mm``), and a
+  hidden thumb's tip at the surface point opposite the index and middle fingertips that touch
+  the ball (a grasp's opposition: the thumb closes round the ball from the other side;
+  ``_opposed``). The term reaches the digits' angles only (the wrist and palm enter it through
   ``stop_gradient``): the ball places a hidden digit on the hand, and must not drag the hand,
-  whose place the data know better than a remembered ball's. (The starts below are compared
-  with the term: a flexion level can then carry a hidden digit to the ball. Comparing them
-  without it was measured mixed: ``reach`` 12.8 mm instead of 5.7, subject 1 15.2 instead
-  of 19.7 — single chaotic runs.) Without the term a thumb that closes round the ball out of
-  sight stays where it was last seen, 75–90 mm from the truth (``reach``, frames 94–135; the
-  thumb shows no pixel from 92 to 138).
+  whose place the data know better than a remembered ball's. (The starts below are compared with
+  the term: a flexion level can then carry a hidden digit to the ball. Comparing them without it
+  was measured mixed: ``reach`` 12.8 mm instead of 5.7, subject 1 15.2 instead of 19.7 — single
+  chaotic runs.) Without the term a thumb that closes round the ball out of sight stays where it
+  was last seen, 75–90 mm from the truth (``reach``, frames 94–135; the thumb shows no pixel
+  from 92 to 138).
 
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
