@@ -48,7 +48,8 @@ mis-segmented pixel cannot drag the hand):
 * **contact** — while the hand holds a ball (``HandObservation.ball``: found, and remembered
   while hidden, on the host: ``jaxhand.segment.ball``), the tip of each digit the previous pose
   showed little of (``visible_share`` under ``contact_visible``: hidden by the hand itself or by
-  the ball) lies on the ball's surface (its distance to it, scale ``contact_sigma_mm``), and a
+  the ball) and whose tip lay within ``contact_reach_mm`` of its surface lies on the ball's
+  surface (its distance to it, scale ``contact_sigma_mm``), and a
   hidden thumb's tip at the surface point opposite the index and middle fingertips that touch
   the ball (a grasp's opposition: the thumb closes round the ball from the other side;
   ``_opposed``). The term reaches the digits' angles only (the wrist and palm enter it through
@@ -129,7 +130,8 @@ class RefineConfig:
     ``reopen_occluded`` (None: every digit; the rule needs ``occluder_margin_mm``, and is off
     without it); ``contact_sigma_mm`` the scale of the contact term (module doc; None: off),
     ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
-    ``contact_touch_mm`` how close to the ball's surface a fingertip touches it;
+    ``contact_touch_mm`` how close to the ball's surface a fingertip touches it,
+    ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there;
     ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off).
     """
 
@@ -153,6 +155,7 @@ class RefineConfig:
     contact_sigma_mm: float | None = 5.0
     contact_visible: float = 0.5
     contact_touch_mm: float = 15.0
+    contact_reach_mm: float = 30.0
     dip_ratio: float | None = 2.0 / 3.0
     dip_sigma: float = float(np.deg2rad(10.0))
     seed: int = 0
@@ -171,7 +174,7 @@ class RefineConfig:
         if not 0.0 <= self.contact_visible <= 1.0:
             raise ValueError("contact_visible is a share: between 0 and 1")
         if self.contact_sigma_mm is not None:
-            sig = sig + (self.contact_sigma_mm,)
+            sig = sig + (self.contact_sigma_mm, self.contact_touch_mm, self.contact_reach_mm)
         if self.dip_ratio is not None:
             if not 0.0 <= self.dip_ratio <= 1.0:
                 raise ValueError("dip_ratio is DIP over PIP flexion: between 0 and 1, or None")
@@ -505,8 +508,16 @@ def refine(
     if cfg.contact_sigma_mm is not None:  # the digits the previous pose showed little of
         margin = 1e9 if cfg.occluder_margin_mm is None else cfg.occluder_margin_mm
         hidden = visible_share(previous, shape, data, intr, margin) < cfg.contact_visible
-        contact = hidden & jnp.all(jnp.isfinite(obs.ball))
-        opposed = _opposed(H.keypoints(previous, shape)[H.TIP_KEYPOINTS, :], obs.ball, cfg)
+        tips = H.keypoints(previous, shape)[H.TIP_KEYPOINTS, :]
+        opposed = _opposed(tips, obs.ball, cfg)
+        ball = jnp.where(jnp.isfinite(obs.ball), obs.ball, 0.0)
+        gap = jnp.abs(jnp.linalg.norm(tips - ball[:3], axis=-1) - ball[3])
+        # near the ball, or (the thumb) opposite fingers that touch it: a hidden digit far
+        # from the ball is not pulled onto it
+        near = (gap < cfg.contact_reach_mm).at[0].set(
+            (gap[0] < cfg.contact_reach_mm) | jnp.all(jnp.isfinite(opposed))
+        )
+        contact = hidden & near & jnp.all(jnp.isfinite(obs.ball))
     prior = _Prior.of(prev_pose, contact, opposed)
     base = pose0.palm_rotation
     args = (data, prior)

@@ -266,6 +266,8 @@ def test_config_rejects_bad_values():
         RF.RefineConfig(contact_visible=-0.1)
     with pytest.raises(ValueError):
         RF.RefineConfig(contact_sigma_mm=0.0)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(contact_reach_mm=0.0)
 
 
 # the refinement before it knew about occluders: the silhouette holds every axis sample onto
@@ -469,31 +471,35 @@ def test_opposed_point_lies_across_the_ball_from_the_touching_fingers():
 
 def test_a_hidden_digit_touches_the_held_ball():
     """The thumb, flexed in truth, hidden behind an object (as the ball hides it in a grasp),
-    starts straight: nothing in the data moves it. Given the ball the hand holds (its surface
-    through the true thumb tip, no finger touching it), the thumb's tip ends on the ball;
-    with no ball given it stays where it started. (One compiled refinement: the ball is
-    data.)"""
+    starts half-way closed, its tip 27 mm from the surface of the ball the hand holds (the
+    surface through the true tip, no finger touching it). Given the ball, the tip ends on it
+    and near the truth; with no ball given it does not. A thumb that starts straight, 87 mm
+    from the ball, is beyond ``contact_reach_mm`` and left alone, and the index finger, which
+    the cover half hides too, is never dragged onto the ball (before the reach rule it was:
+    82 mm). (One compiled refinement: the ball and the starts are data.)"""
     truth = _pose(20, spread=0.15)
     free = H.free_angles(truth.angles)
     truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 0, 0.5)))
-    start = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(
-        RF.open_angles(free, 0, 0.0))), SHAPE)  # fmt: skip
     obs, parts = _cover_thumb(truth)
     kp_true = np.asarray(H.keypoints(parts, SHAPE))
     tip = kp_true[4]
     out_dir = tip - np.asarray(parts.centre[0])
     centre = tip + 20.0 * out_dir / np.linalg.norm(out_dir)  # beyond the tip, touching it
     res = {}
-    for name, ball in (("ball", [*centre, 20.0]), ("none", [np.nan] * 4)):
-        o = dataclasses.replace(obs, ball=jnp.asarray(ball, jnp.float32))
-        out = _refine(start, start, o, SHAPE, LIMITS, INTR, CFG)
-        kp = np.asarray(H.keypoints(out.parts, SHAPE))
-        res[name] = (abs(np.linalg.norm(kp[4] - centre) - 20.0), np.linalg.norm(kp[4] - tip))
-    kp0 = np.asarray(H.keypoints(start, SHAPE))
-    # from 96 mm off in one step: a flexion level brings the thumb near the ball, LM onto it;
-    # with no ball the tip does not move
-    assert res["ball"][0] < 5.0 and res["none"][0] > 50.0, res
-    assert res["ball"][1] < 0.5 * np.linalg.norm(kp0[4] - tip), (res, kp0[4] - tip)
+    for level in (0.3, 0.0):
+        start = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(
+            RF.open_angles(free, 0, level))), SHAPE)  # fmt: skip
+        for name, ball in (("ball", [*centre, 20.0]), ("none", [np.nan] * 4)):
+            o = dataclasses.replace(obs, ball=jnp.asarray(ball, jnp.float32))
+            out = _refine(start, start, o, SHAPE, LIMITS, INTR, CFG)
+            kp = np.asarray(H.keypoints(out.parts, SHAPE))
+            res[level, name] = (abs(np.linalg.norm(kp[4] - centre) - 20.0),
+                                np.linalg.norm(kp[4] - tip),
+                                np.linalg.norm(kp[5:] - kp_true[5:], axis=-1).max())  # fmt: skip
+    assert res[0.3, "ball"][0] < 5.0 and res[0.3, "ball"][1] < 15.0, res
+    assert res[0.3, "none"][0] > 50.0, res
+    assert abs(res[0.0, "ball"][0] - res[0.0, "none"][0]) < 1.0, res  # out of reach: no pull
+    assert max(r[2] for r in res.values()) < 3.0, res  # the fingers stay where the data are
 
 
 def test_dip_coupling_residual_matches_numpy():
