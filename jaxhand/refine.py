@@ -514,8 +514,10 @@ def refine(
         gap = jnp.abs(jnp.linalg.norm(tips - ball[:3], axis=-1) - ball[3])
         # near the ball, or (the thumb) opposite fingers that touch it: a hidden digit far
         # from the ball is not pulled onto it
-        near = (gap < cfg.contact_reach_mm).at[0].set(
-            (gap[0] < cfg.contact_reach_mm) | jnp.all(jnp.isfinite(opposed))
+        near = (
+            (gap < cfg.contact_reach_mm)
+            .at[0]
+            .set((gap[0] < cfg.contact_reach_mm) | jnp.all(jnp.isfinite(opposed)))
         )
         contact = hidden & near & jnp.all(jnp.isfinite(obs.ball))
     prior = _Prior.of(prev_pose, contact, opposed)
