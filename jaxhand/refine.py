@@ -463,6 +463,12 @@ def open_angles(free, digit: int, level: float = 0.0):
     return free.at[flex].set(level)
 
 
+def _surface_gap(tips, ball):
+    """(n,) how far each of ``tips`` (n, 3) lies from the surface of ``ball`` (centre, radius;
+    NaN where the ball is NaN)."""
+    return jnp.abs(jnp.linalg.norm(tips - ball[:3], axis=-1) - ball[3])
+
+
 def _opposed(tips, ball, cfg):
     """(3,) the point of the ball's surface opposite, seen from its centre, the index and
     middle fingertips that touch it (within ``contact_touch_mm`` of its surface) — the thumb's
@@ -473,8 +479,7 @@ def _opposed(tips, ball, cfg):
     13 and 16 mm, with the true fingertips.)"""
     c, r = ball[:3], ball[3]
     fingers = tips[1:]
-    gap = jnp.abs(jnp.linalg.norm(fingers - c, axis=-1) - r)
-    touch = (gap < cfg.contact_touch_mm) & jnp.all(jnp.isfinite(ball))
+    touch = (_surface_gap(fingers, ball) < cfg.contact_touch_mm) & jnp.all(jnp.isfinite(ball))
     lead = touch & jnp.array([True, True, False, False])
     use = jnp.where(jnp.any(lead), lead, touch)
     mean = jnp.sum(jnp.where(use[:, None], fingers, 0.0), axis=0) / jnp.maximum(jnp.sum(use), 1)
@@ -510,15 +515,10 @@ def refine(
         hidden = visible_share(previous, shape, data, intr, margin) < cfg.contact_visible
         tips = H.keypoints(previous, shape)[H.TIP_KEYPOINTS, :]
         opposed = _opposed(tips, obs.ball, cfg)
-        ball = jnp.where(jnp.isfinite(obs.ball), obs.ball, 0.0)
-        gap = jnp.abs(jnp.linalg.norm(tips - ball[:3], axis=-1) - ball[3])
         # near the ball, or (the thumb) opposite fingers that touch it: a hidden digit far
         # from the ball is not pulled onto it
-        near = (
-            (gap < cfg.contact_reach_mm)
-            .at[0]
-            .set((gap[0] < cfg.contact_reach_mm) | jnp.all(jnp.isfinite(opposed)))
-        )
+        near = _surface_gap(tips, obs.ball) < cfg.contact_reach_mm
+        near = near.at[0].set(near[0] | jnp.all(jnp.isfinite(opposed)))
         contact = hidden & near & jnp.all(jnp.isfinite(obs.ball))
     prior = _Prior.of(prev_pose, contact, opposed)
     base = pose0.palm_rotation

@@ -286,9 +286,8 @@ class Tracker:
 
     def _held_ball(self, seg, previous: H.PartPoses):
         """The segmentation's observation with the ball the hand holds (``BallMemory``)."""
+        kp = np.asarray(_keypoints(previous, self.shape))
         centre, rotation = np.asarray(previous.centre), np.asarray(previous.rotation)
-        kp = np.asarray(_keypoints(H.PartPoses(jnp.asarray(centre), jnp.asarray(rotation)),
-                                   self.shape))  # fmt: skip
         ball = self.ball.update(seg.ball, centre[0], rotation[0], kp)
         nan = np.full(4, np.nan, np.float32)
         return dataclasses.replace(seg.observation, ball=jnp.asarray(nan if ball is None else ball))

@@ -252,22 +252,12 @@ def test_no_data_is_not_refined():
 
 
 def test_config_rejects_bad_values():
-    with pytest.raises(ValueError):
-        RF.RefineConfig(steps=0)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(point_sigma_mm=0.0)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(occluder_margin_mm=-1.0)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(occluded_robust=0.0)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(reopen_occluded=1.5)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(contact_visible=-0.1)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(contact_sigma_mm=0.0)
-    with pytest.raises(ValueError):
-        RF.RefineConfig(contact_reach_mm=0.0)
+    bad = [dict(steps=0), dict(point_sigma_mm=0.0), dict(occluder_margin_mm=-1.0),
+           dict(occluded_robust=0.0), dict(reopen_occluded=1.5), dict(contact_visible=-0.1),
+           dict(contact_sigma_mm=0.0), dict(contact_reach_mm=0.0)]  # fmt: skip
+    for kwargs in bad:
+        with pytest.raises(ValueError):
+            RF.RefineConfig(**kwargs)
 
 
 # the refinement before it knew about occluders: the silhouette holds every axis sample onto

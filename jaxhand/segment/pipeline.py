@@ -391,7 +391,7 @@ class Segmenter:
         """Where the hand pixels are cut from the arm: the fit's wrist, or ``palm_offset_mm``
         behind the hand point along the forearm when the fit's wrist lies more than
         ``wrist_slack_mm`` nearer the palm than that. A RANSAC fit sometimes ends the forearm
-        inside the palm (``flex``: 1 frame in 20, 40–58 mm from the true wrist) and its cut
+        inside the palm (``flex``: 17 of 300 frames, 25–58 mm from the true wrist) and its cut
         then drops the palm's base and the thumb's (200–400 of ~1800 hand pixels). Applied to
         a fit that passed ``_cuts_palm``: one that cuts away most of the hand (a forearm
         fitted the wrong way round) is not used at all."""
