@@ -1,0 +1,180 @@
+"""Accuracy over draws: the tracker on synthetic recordings with ground truth, several runs each.
+
+A run is chaotic: a change that does not act on a recording still changes float rounding, a
+near-tie between two hypotheses or two starts flips, and the run goes on from another pose.
+One run's figure is one draw from that spread, so this script runs each recording several
+times, each *draw* k with the host RANSAC's seed and the refinement's point sampling seeded k
+(``TrackerConfig(seed=k)``, ``RefineConfig(seed=k)``; draw 0 is exactly what ``jaxhand track``
+runs), and reports every draw, the median over draws and how many draws meet the tracker
+issue's done-when (mean keypoint error <= 10 mm, GOOD >= 80 %, BAD <= 5 %; DESIGN.md grades).
+
+    .venv/bin/python benchmarks/accuracy.py                        # refine+predict, draws 0,1,2
+    .venv/bin/python benchmarks/accuracy.py --config thesis        # max-sum alone (the thesis)
+    .venv/bin/python benchmarks/accuracy.py --motions reach --draws 0,1 --subjects 0,1
+    .venv/bin/python benchmarks/accuracy.py --quick                # 20 frames, N = 7·3·9: smoke
+
+Recordings are synthesised once into ``OUT/recordings`` (``jaxhand synth MOTION --seed S``);
+each run goes to ``OUT/runs/CONFIG/MOTION_sS_dK`` and is resumed where it stopped, and skipped
+when complete, so an interrupted benchmark continues where it was. Writes
+``OUT/accuracy_CONFIG.json`` (every run's figures) and ``.md`` (the table). Default OUT:
+``benchmarks/results/accuracy``. One process: the step compiles once per configuration.
+Expect about 25 minutes per draw of the five recordings at N = 8100 on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MOTIONS = ("abduction", "flex", "reach", "cross", "fast")
+DONE_WHEN = {"mean_mm": 10.0, "good": 0.80, "bad": 0.05}  # the tracker issue's targets
+
+
+def config_for(name: str, draw: int, hypotheses: tuple[int, int, int]):
+    """The tracker configuration of a draw: ``thesis`` (max-sum alone, the thesis's defaults)
+    or ``refine`` (``jaxhand track --refine --predict``)."""
+    from jaxhand.refine import RefineConfig
+    from jaxhand.tracker import TrackerConfig
+
+    cfg = dataclasses.replace(TrackerConfig.with_hypotheses(*hypotheses), seed=draw)
+    if name == "refine":
+        step = dataclasses.replace(cfg.step, refinement=True, refine=RefineConfig(seed=draw))
+        cfg = dataclasses.replace(cfg, step=step, prediction=1.0)
+    elif name != "thesis":
+        raise ValueError(f"unknown config {name!r}: thesis or refine")
+    return cfg
+
+
+def figures(report: dict) -> dict:
+    shares = report["shares"]
+    row = {
+        "mean_mm": report["keypoint_error_mm"]["mean"],
+        "good": shares.get("GOOD", 0.0),
+        "ok": shares.get("OK", 0.0),
+        "bad": shares.get("BAD", 0.0),
+        "frames": report["frames"],
+    }
+    row["meets"] = bool(
+        row["mean_mm"] is not None
+        and row["mean_mm"] <= DONE_WHEN["mean_mm"]
+        and row["good"] >= DONE_WHEN["good"]
+        and row["bad"] <= DONE_WHEN["bad"]
+    )
+    return row
+
+
+def _cell(r: dict) -> str:
+    return f"{r['mean_mm']:.1f}, {100 * r['good']:.0f}/{100 * r['bad']:.0f}" + (
+        " ✓" if r["meets"] else ""
+    )
+
+
+def table(rows: list[dict], draws: list[int]) -> str:
+    """Markdown: one line per recording, a column per draw (mean mm, GOOD % / BAD %), the
+    median over draws and the number of draws meeting the done-when."""
+    head = ["recording", *[f"draw {d}" for d in draws], "median", "meets"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    recs = sorted({(r["motion"], r["subject"]) for r in rows},
+                  key=lambda x: (MOTIONS.index(x[0]), x[1]))  # fmt: skip
+    for motion, subject in recs:
+        mine = {r["draw"]: r for r in rows if (r["motion"], r["subject"]) == (motion, subject)}
+        cells = [_cell(mine[d]) if d in mine else "–" for d in draws]
+        got = [mine[d] for d in draws if d in mine]
+        med = "–"
+        if got:
+            m = statistics.median(r["mean_mm"] for r in got)
+            g = statistics.median(r["good"] for r in got)
+            b = statistics.median(r["bad"] for r in got)
+            med = f"{m:.1f}, {100 * g:.0f}/{100 * b:.0f}"
+        n_meet = sum(r["meets"] for r in got)
+        name = motion + (f" (subject {subject})" if subject else "") + f", {got[0]['frames']}"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {med} | {n_meet}/{len(got)} |")
+    return "\n".join(lines)
+
+
+def _finished(out: Path, frames: int | None) -> dict | None:
+    """The run summary of a complete run in ``out`` (None if absent or interrupted)."""
+    path = out / "run.json"
+    if not path.exists():
+        return None
+    run = json.loads(path.read_text())
+    n = run.get("n_frames", 0) if frames is None else min(frames, run.get("n_frames", 0))
+    return run if run.get("frames_done", 0) >= n > 0 and run.get("finished") else None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy")
+    ap.add_argument("--config", default="refine", choices=("refine", "thesis"))
+    ap.add_argument("--motions", default=",".join(MOTIONS))
+    ap.add_argument("--subjects", default="0", help="synthetic subjects (jaxhand synth --seed)")
+    ap.add_argument("--draws", default="0,1,2", help="draw seeds (module doc)")
+    ap.add_argument("--hypotheses", default="20,5,81", help="D,T,P (default: the thesis's)")
+    ap.add_argument("--frames", type=int, default=None, help="track only the first FRAMES")
+    ap.add_argument("--quick", action="store_true", help="20 frames at 7,3,9: a smoke run")
+    args = ap.parse_args(argv)
+
+    import numpy as np
+
+    from jaxhand.evaluate import evaluate_dirs, summarize
+    from jaxhand.run import track_recording
+    from jaxhand.synth import make_recording
+
+    motions = [m for m in args.motions.split(",") if m]
+    bad = [m for m in motions if m not in MOTIONS]
+    if bad:
+        ap.error(f"unknown motion(s) {', '.join(bad)}; motions are {', '.join(MOTIONS)}")
+    subjects = [int(s) for s in args.subjects.split(",")]
+    draws = [int(d) for d in args.draws.split(",")]
+    hyp = tuple(int(x) for x in args.hypotheses.split(","))
+    frames = args.frames
+    if args.quick:
+        hyp, frames = (7, 3, 9), 20
+    if len(hyp) != 3:
+        ap.error("--hypotheses wants D,T,P")
+    tag = args.config if hyp == (20, 5, 81) else f"{args.config}_{'x'.join(map(str, hyp))}"
+    if frames is not None:
+        tag += f"_{frames}f"
+    rows = []
+    for subject in subjects:
+        for motion in motions:
+            rec = args.out / "recordings" / f"{motion}_s{subject}"
+            if not (rec / "groundtruth" / "keypoints.npy").exists():
+                print(f"synthesising {rec}", flush=True)
+                make_recording(motion, rec, seed=subject, overwrite=True)
+            for draw in draws:
+                out = args.out / "runs" / tag / f"{motion}_s{subject}_d{draw}"
+                t0 = time.perf_counter()
+                run = _finished(out, frames)
+                if run is None:  # new, or interrupted: (re)start where it stopped
+                    run = track_recording(rec, out, config=config_for(args.config, draw, hyp),
+                                          resume=True, stop=frames, progress=False)  # fmt: skip
+                report = evaluate_dirs(out, rec)
+                if frames is not None:  # score the frames tracked, not the rest as missing
+                    report = summarize(
+                        np.load(out / "keypoints.npy")[:frames],
+                        np.load(rec / "groundtruth" / "keypoints.npy")[:frames],
+                    )
+                row = dict(motion=motion, subject=subject, draw=draw, run=str(out),
+                           **figures(report), wall_s=time.perf_counter() - t0,
+                           timings=run.get("timings"))  # fmt: skip
+                rows.append(row)
+                print(f"{motion} s{subject} d{draw}: {_cell(row)} "
+                      f"({row['wall_s']:.0f} s)", flush=True)  # fmt: skip
+    md = table(rows, draws)
+    (args.out / f"accuracy_{tag}.json").write_text(json.dumps(
+        {"config": args.config, "hypotheses": hyp, "frames": frames, "done_when": DONE_WHEN,
+         "runs": rows}, indent=1) + "\n")  # fmt: skip
+    (args.out / f"accuracy_{tag}.md").write_text(md + "\n")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
