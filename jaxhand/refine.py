@@ -72,7 +72,17 @@ where that lowers the objective: max-sum often gets the hand right and one finge
 finger folded onto its neighbour's data), the previous pose the finger right and the hand a
 little off, and LM cannot walk a finger out of a fold (the robust points term gives it no
 gradient). (Solving from both, vmapped, and keeping the better solution doubles the time and
-compiles in 38 s instead of 16 s on our 2-core machine.) Then (``reopen``) each digit in turn
+compiles in 38 s instead of 16 s on our 2-core machine.) With the tracker's motion model
+(``TrackerConfig.prediction``) the previous pose moved by it is a third start, and
+(``from_predicted``) the pose whose hidden digits (``visible_share``) and fingertips (the
+contact's reach, the opposition) are judged against this frame's data and ball: the previous
+pose where the hand was, not where it is, sees the wrong pixels and a ball that moved with the
+hand. One step from the ground truth (``benchmarks/from_truth.py``), the hand lifting the
+ball in ``reach`` (frame 140): with two starts LM from the max-sum result (cost 1016) ended at
+469, every fingertip 21–52 mm off, for the truth's 278; the predicted pose, 5 mm from the
+truth, costs 586 and LM from it ends at 165 (the thumb's tip still 27 mm off). From the truth,
+the three starts grade ``fast`` 51 % GOOD instead of 29 %, ``flex`` 99 % instead of 94 %.
+Then (``reopen``) each digit in turn
 is tried at a few flexion levels (``open_angles``: every flexion of the digit 0, 0.6 and
 1.2 rad, straight to half-closed) and kept so where that lowers the objective: a finger that
 stays folded while the real one opens, or flips backwards while the real one closes, gets no
@@ -132,7 +142,8 @@ class RefineConfig:
     ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
     ``contact_touch_mm`` how close to the ball's surface a fingertip touches it,
     ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there;
-    ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off).
+    ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off);
+    ``from_predicted`` use the predicted previous pose, where given (module doc).
     """
 
     steps: int = 8
@@ -158,6 +169,7 @@ class RefineConfig:
     contact_reach_mm: float = 30.0
     dip_ratio: float | None = 2.0 / 3.0
     dip_sigma: float = float(np.deg2rad(10.0))
+    from_predicted: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -502,18 +514,24 @@ def refine(
     limits: H.JointLimits,
     intr: Intrinsics,
     cfg: RefineConfig = RefineConfig(),
+    predicted: H.PartPoses | None = None,
 ) -> RefineOutput:
     """Refine the chosen part poses ``parts`` against ``obs`` (module doc); ``previous`` is the
-    previous frame's (refined) part poses, the temporal term's centre and the second start.
+    previous frame's (refined) part poses, the temporal term's centre and the second start;
+    ``predicted`` (optional) the previous pose moved by the motion model: with
+    ``from_predicted``, the third start, and the pose whose hidden digits and fingertips are
+    judged against this frame's data and ball.
     Traceable: call it inside ``jit`` (the tracker's device step does)."""
     data = sample_data(obs, intr, cfg.n_points, cfg.seed)
     pose0, _ = H.inverse(parts, shape)
     prev_pose, _ = H.inverse(previous, shape)
+    use_predicted = cfg.from_predicted and predicted is not None
+    here = predicted if use_predicted else previous  # the previous pose where the hand is now
     contact = opposed = None
     if cfg.contact_sigma_mm is not None:  # the digits the previous pose showed little of
         margin = 1e9 if cfg.occluder_margin_mm is None else cfg.occluder_margin_mm
-        hidden = visible_share(previous, shape, data, intr, margin) < cfg.contact_visible
-        tips = H.keypoints(previous, shape)[H.TIP_KEYPOINTS, :]
+        hidden = visible_share(here, shape, data, intr, margin) < cfg.contact_visible
+        tips = H.keypoints(here, shape)[H.TIP_KEYPOINTS, :]
         opposed = _opposed(tips, obs.ball, cfg)
         # near the ball, or (the thumb) opposite fingers that touch it: a hidden digit far
         # from the ball is not pulled onto it
@@ -550,8 +568,13 @@ def refine(
     c0 = cost(start)
     if cfg.from_previous:
         other = _params_from(prev_pose, base)
-        use_prev = cost(other) < c0
+        c_other = cost(other)
+        use_prev = c_other < c0
         start = pick(use_prev, start, other)
+        if use_predicted:  # the previous pose where the motion model puts it (same angles)
+            moved = dict(other, wrist=other["wrist"] + predicted.centre[0] - previous.centre[0])
+            use_moved = cost(moved) < jnp.minimum(c0, c_other)
+            start, use_prev = pick(use_moved, start, moved), use_prev | use_moved
         if cfg.digit_starts:  # then each digit from whichever start explains it better
             alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
 

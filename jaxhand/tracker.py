@@ -93,10 +93,10 @@ class TrackerConfig:
     on the previous frame): the previous pose and the hand point are moved by ``prediction`` ×
     the palm's last displacement before the hypotheses are drawn around them (0 = the thesis;
     1 = full constant velocity; in between, a damped prediction). The unmoved previous pose
-    stays the refinement's second start (``device_step``'s ``anchor``), so a prediction the data
-    do not confirm is dropped instead of feeding itself; a frame without data keeps that pose
-    and sets the velocity to zero; the velocity is capped at ``MAX_MOVE_MM`` per frame (3 m/s
-    at 30 frames/s).
+    stays the refinement's second start (``device_step``'s ``anchor``) and the predicted one is
+    its third, so a prediction the data do not confirm is dropped instead of feeding itself;
+    a frame without data keeps that pose and sets the velocity to zero; the velocity is capped
+    at ``MAX_MOVE_MM`` per frame (3 m/s at 30 frames/s).
     """
 
     step: StepConfig = StepConfig()

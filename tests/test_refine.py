@@ -210,6 +210,27 @@ def test_previous_start_wins_when_max_sum_jumped():
     assert np.linalg.norm(kp - np.asarray(H.keypoints(parts_true, SHAPE)), axis=-1).mean() < 2.0
 
 
+def test_the_predicted_start_follows_a_fast_hand():
+    """The hand moved 40 mm since the previous frame and max-sum jumped 60 mm the other way:
+    from those two starts the robust terms give no way back (data beyond their scale); the
+    previous pose moved by the motion model (the third start) lands on the data."""
+    truth = _pose(7)
+    obs, parts_true = _observe(truth)
+    kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+    step = jnp.array([40.0, 0.0, 0.0])
+    wrong = dataclasses.replace(truth, wrist=truth.wrist + jnp.array([0.0, 60.0, 0.0]))
+    before = H.forward(dataclasses.replace(truth, wrist=truth.wrist - step), SHAPE)
+    predicted = H.PartPoses(before.centre + step, before.rotation)
+
+    def error(out):
+        return np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1).mean()
+
+    args = (H.forward(wrong, SHAPE), before, obs, SHAPE, LIMITS, INTR)
+    out = _refine(*args, CFG, predicted)
+    assert bool(out.from_previous) and error(out) < 2.0
+    assert error(_refine(*args, CFG)) > 10.0  # without it
+
+
 def test_a_finger_stuck_folded_is_reopened():
     """Data of an open index finger, a start with it folded into the palm: the robust points
     term gives no gradient out of the fold, the reopen candidates do (and the other digits,
