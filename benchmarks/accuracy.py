@@ -152,7 +152,8 @@ def main(argv=None) -> int:
                 out = args.out / "runs" / tag / f"{motion}_s{subject}_d{draw}"
                 t0 = time.perf_counter()
                 run = _finished(out, frames)
-                if run is None:  # new, or interrupted: (re)start where it stopped
+                tracked = run is None
+                if tracked:  # new, or interrupted: (re)start where it stopped
                     run = track_recording(rec, out, config=config_for(args.config, draw, hyp),
                                           resume=True, stop=frames, progress=False)  # fmt: skip
                 report = evaluate_dirs(out, rec)
@@ -162,11 +163,11 @@ def main(argv=None) -> int:
                         np.load(rec / "groundtruth" / "keypoints.npy")[:frames],
                     )
                 row = dict(motion=motion, subject=subject, draw=draw, run=str(out),
-                           **figures(report), wall_s=time.perf_counter() - t0,
+                           **figures(report), wall_s=time.perf_counter() - t0 if tracked else None,
                            timings=run.get("timings"))  # fmt: skip
                 rows.append(row)
-                print(f"{motion} s{subject} d{draw}: {_cell(row)} "
-                      f"({row['wall_s']:.0f} s)", flush=True)  # fmt: skip
+                took = f"{row['wall_s']:.0f} s" if tracked else "done before"
+                print(f"{motion} s{subject} d{draw}: {_cell(row)} ({took})", flush=True)
     md = table(rows, draws)
     (args.out / f"accuracy_{tag}.json").write_text(json.dumps(
         {"config": args.config, "hypotheses": hyp, "frames": frames, "done_when": DONE_WHEN,
