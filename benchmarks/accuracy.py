@@ -51,6 +51,23 @@ def config_for(name: str, draw: int, hypotheses: tuple[int, int, int]):
     return cfg
 
 
+def recording(out: Path, motion: str, subject: int) -> Path:
+    """The synthetic recording of ``motion`` for ``subject`` under ``out/recordings``, made
+    there (``jaxhand synth MOTION --seed SUBJECT``) the first time it is asked for."""
+    from jaxhand.synth import make_recording
+
+    rec = out / "recordings" / f"{motion}_s{subject}"
+    if not (rec / "groundtruth" / "keypoints.npy").exists():
+        print(f"synthesising {rec}", flush=True)
+        make_recording(motion, rec, seed=subject, overwrite=True)
+    return rec
+
+
+def hypotheses_tag(hyp: tuple[int, int, int]) -> str:
+    """'' at the thesis's hypothesis counts, else '_DxTxP' (for result names)."""
+    return "" if tuple(hyp) == (20, 5, 81) else "_" + "x".join(map(str, hyp))
+
+
 def figures(report: dict) -> dict:
     shares = report["shares"]
     row = {
@@ -124,7 +141,6 @@ def main(argv=None) -> int:
 
     from jaxhand.evaluate import evaluate_dirs, summarize
     from jaxhand.run import track_recording
-    from jaxhand.synth import make_recording
 
     motions = [m for m in args.motions.split(",") if m]
     bad = [m for m in motions if m not in MOTIONS]
@@ -138,16 +154,13 @@ def main(argv=None) -> int:
         hyp, frames = (7, 3, 9), 20
     if len(hyp) != 3:
         ap.error("--hypotheses wants D,T,P")
-    tag = args.config if hyp == (20, 5, 81) else f"{args.config}_{'x'.join(map(str, hyp))}"
+    tag = args.config + hypotheses_tag(hyp)
     if frames is not None:
         tag += f"_{frames}f"
     rows = []
     for subject in subjects:
         for motion in motions:
-            rec = args.out / "recordings" / f"{motion}_s{subject}"
-            if not (rec / "groundtruth" / "keypoints.npy").exists():
-                print(f"synthesising {rec}", flush=True)
-                make_recording(motion, rec, seed=subject, overwrite=True)
+            rec = recording(args.out, motion, subject)
             for draw in draws:
                 out = args.out / "runs" / tag / f"{motion}_s{subject}_d{draw}"
                 t0 = time.perf_counter()
@@ -156,8 +169,9 @@ def main(argv=None) -> int:
                 if tracked:  # new, or interrupted: (re)start where it stopped
                     run = track_recording(rec, out, config=config_for(args.config, draw, hyp),
                                           resume=True, stop=frames, progress=False)  # fmt: skip
-                report = evaluate_dirs(out, rec)
-                if frames is not None:  # score the frames tracked, not the rest as missing
+                if frames is None:
+                    report = evaluate_dirs(out, rec)
+                else:  # score the frames tracked, not the rest as missing
                     report = summarize(
                         np.load(out / "keypoints.npy")[:frames],
                         np.load(rec / "groundtruth" / "keypoints.npy")[:frames],

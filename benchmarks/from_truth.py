@@ -31,10 +31,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from accuracy import MOTIONS, ROOT, config_for
+from accuracy import MOTIONS, ROOT, config_for, hypotheses_tag, recording
 
 
-def from_truth(rec, config, first: int = 1, stop: int | None = None, progress=None):
+def from_truth(rec, config, first: int = 1, stop: int | None = None):
     """Track frames ``first`` ≤ k < ``stop`` of ``rec`` (an open recording with ground truth),
     each from the truth of frame k − 1 (module doc); the frames before ``first`` run free
     (frame 0 starts from ``init.json``). Returns (positions, keypoints (n, 21, 3), flags)."""
@@ -71,8 +71,6 @@ def from_truth(rec, config, first: int = 1, stop: int | None = None, progress=No
             positions.append(k)
             kps.append(result.keypoints)
             flags.append(result.quality["segment_flags"])
-        if progress is not None:
-            progress(k + 1, n)
     return np.array(positions), np.array(kps), flags
 
 
@@ -89,16 +87,13 @@ def main(argv=None) -> int:
     from jaxhand import evaluate as E
     from jaxhand import hand as H
     from jaxhand.io import open_recording
-    from jaxhand.synth import make_recording
 
     hyp = tuple(int(x) for x in args.hypotheses.split(","))
     first, stop = 1, None
     if args.frames:
         a, b = args.frames.split(":")
         first, stop = max(1, int(a)), int(b)
-    tag = f"from_truth_{args.config}" + (
-        "" if hyp == (20, 5, 81) else "_" + "x".join(map(str, hyp))
-    )
+    tag = f"from_truth_{args.config}" + hypotheses_tag(hyp)
     (args.out / tag).mkdir(parents=True, exist_ok=True)
     lines = [
         "| recording | frames | mean mm | GOOD | OK | BAD | BAD frames |",
@@ -107,11 +102,7 @@ def main(argv=None) -> int:
     for motion in [m for m in args.motions.split(",") if m]:
         if motion not in MOTIONS:
             ap.error(f"unknown motion {motion!r}; motions are {', '.join(MOTIONS)}")
-        path = args.out / "recordings" / f"{motion}_s{args.subject}"
-        if not (path / "groundtruth" / "keypoints.npy").exists():
-            print(f"synthesising {path}", flush=True)
-            make_recording(motion, path, seed=args.subject, overwrite=True)
-        rec = open_recording(path)
+        rec = open_recording(recording(args.out, motion, args.subject))
         t0 = time.perf_counter()
         pos, kp, flags = from_truth(rec, config_for(args.config, 0, hyp), first, stop)
         gt = rec.groundtruth_keypoints()[pos]

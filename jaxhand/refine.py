@@ -518,7 +518,8 @@ def refine(
 ) -> RefineOutput:
     """Refine the chosen part poses ``parts`` against ``obs`` (module doc); ``previous`` is the
     previous frame's (refined) part poses, the temporal term's centre and the second start;
-    ``predicted`` (optional) the previous pose moved by the motion model: with
+    ``predicted`` (optional) the previous pose moved by the motion model (a translation of
+    ``previous``, as ``HandState.predicted`` makes: its start keeps ``previous``'s angles): with
     ``from_predicted``, the third start, and the pose whose hidden digits and fingertips are
     judged against this frame's data and ball.
     Traceable: call it inside ``jit`` (the tracker's device step does)."""
