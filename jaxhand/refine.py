@@ -60,6 +60,19 @@ mis-segmented pixel cannot drag the hand):
   chaotic runs.) Without the term a thumb that closes round the ball out of sight stays where it
   was last seen, 75–90 mm from the truth (``reach``, frames 94–135; the thumb shows no pixel
   from 92 to 138).
+  **Held posture**: a digit the contact term holds keeps its abduction and twist (the thumb's
+  CMC abduction and twist, a finger's MCP abduction): their temporal term's scale is
+  ``held_posture_sigma`` (1°) instead of ``temporal_angle_sigma`` (25°), and only its
+  flexions close it round the ball. A grasp sets the thumb's opposition (abduction, axial
+  rotation) and closes by flexion; with its tip pinned (contact, opposition) the thumb's 5-DoF
+  chain keeps a 2-DoF null space that the data, behind the ball, do not see. In ``reach`` the
+  true thumb holds CMC abduction 50° and twist −72° from frame 98 to the end; without the
+  rule the tracked thumb's drifted to between −20° and 54° and −79° and 8° over frames 98–139
+  (three draws; its tip on the ball, its keypoints a median 19–20 mm off over 104–136, worst
+  34–44 mm); with it they stay within 46–69° and −89° to −70° (median 7–8 mm, worst 22–27).
+  ``reach`` over three draws: 4.6 / 4.4 / 5.0 mm, 88 / 85 / 82 % GOOD, 1 / 4 / 8 % BAD, for
+  5.5 / 5.6 / 6.0, 66 / 64 / 47 %, 7 / 14 / 32 % without (``benchmarks/accuracy.py``). A digit
+  not held (no ball, or seen) keeps 25°: the other recordings' runs are bit-identical.
 
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
@@ -142,6 +155,8 @@ class RefineConfig:
     ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
     ``contact_touch_mm`` how close to the ball's surface a fingertip touches it,
     ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there;
+    ``held_posture_sigma`` the temporal scale of a held digit's abduction and twist (module
+    doc, **held posture**; None: ``temporal_angle_sigma`` like every angle);
     ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off);
     ``from_predicted`` use the predicted previous pose, where given (module doc).
     """
@@ -170,6 +185,7 @@ class RefineConfig:
     dip_ratio: float | None = 2.0 / 3.0
     dip_sigma: float = float(np.deg2rad(10.0))
     from_predicted: bool = True
+    held_posture_sigma: float | None = float(np.deg2rad(1.0))
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -187,6 +203,8 @@ class RefineConfig:
             raise ValueError("contact_visible is a share: between 0 and 1")
         if self.contact_sigma_mm is not None:
             sig = sig + (self.contact_sigma_mm, self.contact_touch_mm, self.contact_reach_mm)
+        if self.held_posture_sigma is not None:
+            sig = sig + (self.held_posture_sigma,)
         if self.dip_ratio is not None:
             if not 0.0 <= self.dip_ratio <= 1.0:
                 raise ValueError("dip_ratio is DIP over PIP flexion: between 0 and 1, or None")
@@ -436,6 +454,9 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
     r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
+    if cfg.held_posture_sigma is not None and cfg.contact_sigma_mm is not None:
+        held = prior.contact[_DIGIT_OF_FREE] & _NON_FLEXION
+        r_ang = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_ang)
     r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang]
     if cfg.dip_ratio is not None:  # a finger's DIP flexes with its PIP (tendon coupling)
         a = params["angles"]
@@ -464,6 +485,8 @@ DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k +
 _FLEXIONS = (0, 3, 4)  # of the thumb's five; of a finger's four: 0, 2, 3
 _PIP = np.array([DIGIT_FREE[k][2] for k in range(1, 5)])  # the fingers' PIP flexions
 _DIP = np.array([DIGIT_FREE[k][3] for k in range(1, 5)])  # and their DIP flexions
+_DIGIT_OF_FREE = np.array([k for k in range(5) for _ in DIGIT_FREE[k]])
+_NON_FLEXION = np.isin(np.arange(21), [1, 2] + [DIGIT_FREE[k][1] for k in range(1, 5)])
 
 
 def open_angles(free, digit: int, level: float = 0.0):

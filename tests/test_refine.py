@@ -535,3 +535,33 @@ def test_dip_coupling_residual_matches_numpy():
         RF.RefineConfig(dip_ratio=1.5)
     with pytest.raises(ValueError):
         RF.RefineConfig(dip_sigma=0.0)
+
+
+def test_a_held_digit_keeps_its_abduction_and_twist():
+    """The held posture: for a digit the contact term holds, the temporal residuals of its
+    abduction and twist (the thumb's CMC abduction and twist, free angles 1 and 2; a finger's
+    MCP abduction, 4k + 2) are scaled by ``held_posture_sigma`` instead of
+    ``temporal_angle_sigma``; every other residual, and every residual of a digit not held,
+    is unchanged."""
+    pose = _pose(3)
+    obs, _ = _observe(pose)
+    data = RF.sample_data(obs, INTR, CFG.n_points)
+    moved = dataclasses.replace(pose, angles=pose.angles + 0.1 * jnp.asarray(H.FREE_DOF))
+    params = RF._params_from(moved, pose.palm_rotation)
+    off = dataclasses.replace(CFG, held_posture_sigma=None)
+    on = dataclasses.replace(CFG, held_posture_sigma=0.02)
+    held = jnp.array([True, False, True, False, False])  # the thumb and the middle finger
+    for contact, scaled in ((held, [1, 2, 10]), (jnp.zeros(5, bool), [])):
+        prior = RF._Prior.of(pose, contact, jnp.full(3, jnp.nan))
+        r_off, r_on = (np.asarray(RF.residuals(params, pose.palm_rotation, data, prior, SHAPE,
+                                               LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
+        changed = np.flatnonzero(~np.isclose(r_on, r_off, rtol=1e-6, atol=1e-7))
+        ratio = CFG.temporal_angle_sigma / 0.02
+        assert len(changed) == len(scaled), (changed, scaled)
+        if scaled:  # the temporal angle residuals, in free-angle order (hand.FREE_DOF)
+            np.testing.assert_allclose(r_on[changed], ratio * r_off[changed], rtol=1e-5)
+            first = changed[0] - scaled[0]  # where the 21 angle residuals start
+            want = 0.1 / CFG.temporal_angle_sigma
+            np.testing.assert_allclose(r_off[first + np.array(scaled)], want, rtol=1e-4)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(held_posture_sigma=0.0)
