@@ -37,6 +37,16 @@ mis-segmented pixel cannot drag the hand):
   observation's crop nothing is known and the term is 0;
 * **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
 * **temporal** — wrist position, palm rotation and free angles against the previous frame's;
+* **thumb twist** — the thumb's CMC twist (its axial rotation) against the calibration's
+  (``rest_twist``: the fit to ``init.json``), scale ``thumb_twist_sigma`` (10°). The thumb's
+  parts are cylinders, so its twist shows only in the plane its MCP and IP bend in: a straight
+  thumb has none, and a nearly straight one little. Without the term the twist wandered
+  between −112° and 12° in our ``flex`` fists (the truth −64° to −59°), and the thumb, bending
+  in a wrong plane, ended 44–66 mm off (draw 1, frames 106–141). Hand models commonly give the
+  thumb's base two degrees of freedom (e.g. the 26-DoF model of Oikonomidis, Kyriazis & Argyros
+  2011: the trapeziometacarpal joint's axial rotation follows its flexion and abduction); the
+  term is that, made soft: a bent thumb's data still set its twist (a
+  calibration 20° off moves it < 3°: ``tests/test_refine.py``);
 * **coupling** — each finger's DIP flexion against ``dip_ratio`` (2/3) times its PIP flexion,
   scale ``dip_sigma`` (10°): one tendon moves both joints, and the literature's hand models
   couple them so (θ_DIP ≈ ⅔ θ_PIP: Rijpkema & Girard 1991, Lee & Kunii 1995). The distal
@@ -106,6 +116,10 @@ over ``reopen_occluded``: the scene shows something in front of most of its surf
 tried: its pixels are the object's, so any flexion costs the data nothing and the choice would
 be arbitrary (without this rule the levels opened the fingers that hold the ball in ``reach``:
 17.9 mm instead of 7.0).
+Then (``reopen_thumb_distal``) the thumb's MCP and IP alone at each level, its CMC kept: in a
+fist the thumb closes at its MCP and IP (40–50° in ``flex``) while its CMC flexion stays
+small (−20° to 7°), so a level at every joint puts its metacarpal 30–60° off, and a thumb
+bent back had no candidate near the truth.
 
 A frame without usable data (``obs.ok`` False) is not refined.
 """
@@ -158,7 +172,9 @@ class RefineConfig:
     ``held_posture_sigma`` the temporal scale of a held digit's abduction and twist (module
     doc, **held posture**; None: ``temporal_angle_sigma`` like every angle);
     ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off);
-    ``from_predicted`` use the predicted previous pose, where given (module doc).
+    ``from_predicted`` use the predicted previous pose, where given (module doc);
+    ``thumb_twist_sigma`` the scale of the thumb-twist term (module doc; None: off);
+    ``reopen_thumb_distal`` also try the thumb's MCP and IP alone at each level (module doc).
     """
 
     steps: int = 8
@@ -186,6 +202,8 @@ class RefineConfig:
     dip_sigma: float = float(np.deg2rad(10.0))
     from_predicted: bool = True
     held_posture_sigma: float | None = float(np.deg2rad(1.0))
+    thumb_twist_sigma: float | None = float(np.deg2rad(10.0))
+    reopen_thumb_distal: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -205,6 +223,8 @@ class RefineConfig:
             sig = sig + (self.contact_sigma_mm, self.contact_touch_mm, self.contact_reach_mm)
         if self.held_posture_sigma is not None:
             sig = sig + (self.held_posture_sigma,)
+        if self.thumb_twist_sigma is not None:
+            sig = sig + (self.thumb_twist_sigma,)
         if self.dip_ratio is not None:
             if not 0.0 <= self.dip_ratio <= 1.0:
                 raise ValueError("dip_ratio is DIP over PIP flexion: between 0 and 1, or None")
@@ -349,12 +369,15 @@ class _Prior(eqx.Module):
     angles: jax.Array  # (21,) free angles
     contact: jax.Array  # (5,) bool: the digits whose tip must touch the held ball
     opposed: jax.Array  # (3,) where a hidden thumb's tip opposes the fingers (NaN: nowhere)
+    twist: jax.Array  # () the calibration's thumb CMC twist (NaN: none)
 
     @classmethod
-    def of(cls, pose: H.KinematicPose, contact=None, opposed=None) -> _Prior:
+    def of(cls, pose: H.KinematicPose, contact=None, opposed=None, twist=None) -> _Prior:
         contact = jnp.zeros(5, bool) if contact is None else contact
         opposed = jnp.full(3, jnp.nan) if opposed is None else opposed
-        return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles), contact, opposed)
+        twist = jnp.asarray(jnp.nan if twist is None else twist, jnp.float32)
+        return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles), contact, opposed,
+                   twist)  # fmt: skip
 
 
 def _front_surface(parts: H.PartPoses, shape: H.HandShape, data: _Data, intr: Intrinsics, step):
@@ -458,6 +481,10 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
         held = prior.contact[_DIGIT_OF_FREE] & _NON_FLEXION
         r_ang = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_ang)
     r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang]
+    if cfg.thumb_twist_sigma is not None:  # the thumb's CMC twist stays the calibration's
+        known = jnp.isfinite(prior.twist)
+        gap = params["angles"][_THUMB_TWIST] - jnp.where(known, prior.twist, 0.0)
+        r.append(jnp.where(known, gap / cfg.thumb_twist_sigma, 0.0)[None])
     if cfg.dip_ratio is not None:  # a finger's DIP flexes with its PIP (tendon coupling)
         a = params["angles"]
         r.append((a[_DIP] - cfg.dip_ratio * a[_PIP]) / cfg.dip_sigma)
@@ -485,6 +512,8 @@ DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k +
 _FLEXIONS = (0, 3, 4)  # of the thumb's five; of a finger's four: 0, 2, 3
 _PIP = np.array([DIGIT_FREE[k][2] for k in range(1, 5)])  # the fingers' PIP flexions
 _DIP = np.array([DIGIT_FREE[k][3] for k in range(1, 5)])  # and their DIP flexions
+_THUMB_TWIST = 2  # the thumb's CMC twist among the free angles
+_THUMB_DISTAL = np.array([3, 4])  # and its MCP and IP flexions
 _DIGIT_OF_FREE = np.array([k for k in range(5) for _ in DIGIT_FREE[k]])
 _NON_FLEXION = np.isin(np.arange(21), [1, 2] + [DIGIT_FREE[k][1] for k in range(1, 5)])
 
@@ -538,13 +567,15 @@ def refine(
     intr: Intrinsics,
     cfg: RefineConfig = RefineConfig(),
     predicted: H.PartPoses | None = None,
+    rest_twist=None,
 ) -> RefineOutput:
     """Refine the chosen part poses ``parts`` against ``obs`` (module doc); ``previous`` is the
     previous frame's (refined) part poses, the temporal term's centre and the second start;
     ``predicted`` (optional) the previous pose moved by the motion model (a translation of
     ``previous``, as ``HandState.predicted`` makes: its start keeps ``previous``'s angles): with
     ``from_predicted``, the third start, and the pose whose hidden digits and fingertips are
-    judged against this frame's data and ball.
+    judged against this frame's data and ball; ``rest_twist`` (optional, rad) the thumb's CMC
+    twist of the calibration, the thumb-twist term's centre (None: the term is 0).
     Traceable: call it inside ``jit`` (the tracker's device step does)."""
     data = sample_data(obs, intr, cfg.n_points, cfg.seed)
     pose0, _ = H.inverse(parts, shape)
@@ -562,7 +593,7 @@ def refine(
         near = _surface_gap(tips, obs.ball) < cfg.contact_reach_mm
         near = near.at[0].set(near[0] | jnp.all(jnp.isfinite(opposed)))
         contact = hidden & near & jnp.all(jnp.isfinite(obs.ball))
-    prior = _Prior.of(prev_pose, contact, opposed)
+    prior = _Prior.of(prev_pose, contact, opposed, rest_twist)
     base = pose0.palm_rotation
     args = (data, prior)
 
@@ -625,6 +656,14 @@ def refine(
                 ),
                 skip,
             )
+        if cfg.reopen_thumb_distal:  # then the thumb's MCP and IP alone, its CMC kept
+            best = cost(start)
+            keep_thumb = jnp.asarray(False) if skip is None else skip[0]
+            for level in cfg.reopen_levels:
+                cand = dict(start, angles=start["angles"].at[_THUMB_DISTAL].set(level))
+                cc = cost(cand)
+                better = (cc < best) & ~keep_thumb
+                start, best = pick(better, start, cand), jnp.where(better, cc, best)
     sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data

@@ -90,6 +90,7 @@ def device_step(
     intrinsics: Intrinsics,
     config: StepConfig = StepConfig(),
     anchor: H.PartPoses | None = None,
+    rest_twist: jax.Array | None = None,
 ) -> StepOutput:
     """One tracking step from the previous part poses and angles (15, 3) and this frame's
     observation. Compiled once per (``intrinsics``, ``config``) and array shapes.
@@ -97,7 +98,8 @@ def device_step(
     ``anchor``: the previous frame's pose itself when ``prev`` is a prediction of it (the
     tracker's motion model); the refinement's second start and temporal centre, and the pose
     kept by a frame without data, so that a wrong prediction cannot carry the hand away
-    (``prev`` is the refinement's third start). Default: ``prev``."""
+    (``prev`` is the refinement's third start). Default: ``prev``. ``rest_twist``: the thumb's
+    CMC twist of the calibration (``refine.refine``; None: no thumb-twist term)."""
     anchor = prev if anchor is None else anchor
     hyp = hypotheses.generate(prev, config.hypotheses)
     log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence, prev)
@@ -115,7 +117,8 @@ def device_step(
     nan = jnp.asarray(jnp.nan, jnp.float32)
     refined, cost_before, cost = jnp.asarray(False), nan, nan
     if config.refinement:
-        ref = refine.refine(chosen, anchor, obs, shape, limits, intrinsics, config.refine, prev)
+        ref = refine.refine(chosen, anchor, obs, shape, limits, intrinsics, config.refine, prev,
+                            rest_twist)  # fmt: skip
         chosen, refined = ref.parts, ref.ran
         cost_before = jnp.where(ref.ran, ref.cost_before, nan)
         cost = jnp.where(ref.ran, ref.cost, nan)

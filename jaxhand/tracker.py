@@ -215,7 +215,9 @@ class Tracker:
 
     ``shape`` / ``limits`` default to the adult hand and the widened joint limits; with
     ``config.fit_shape`` the shape is replaced by the fit to ``init.json`` when tracking starts
-    from it.
+    from it. ``rest_twist`` (rad) is the thumb's CMC twist of that fit (or, tracking from an
+    explicit state without one, of the first state stepped from): the refinement's thumb-twist
+    term holds the thumb to it (``RefineConfig.thumb_twist_sigma``).
     """
 
     def __init__(
@@ -231,6 +233,7 @@ class Tracker:
         self.segmenter: Segmenter | None = None
         self.intrinsics: Intrinsics | None = None
         self.ball = BallMemory(self.config.segment.ball)
+        self.rest_twist: float | None = None
 
     # ------------------------------------------------------------------ initialisation
 
@@ -242,6 +245,7 @@ class Tracker:
                                    fit_shape=self.config.fit_shape)  # fmt: skip
         if self.config.fit_shape:
             self.shape = result.shape
+        self.rest_twist = float(result.pose.angles[0, 2])
         return HandState.from_pose(result.pose, self.shape)
 
     def prepare(self, recording, *, train_skin: bool = True) -> HandState:
@@ -308,12 +312,15 @@ class Tracker:
         if self.segmenter is None:
             raise RuntimeError("call Tracker.prepare(recording) (or track) before step")
         t0 = time.perf_counter()
+        if self.rest_twist is None:
+            self.rest_twist = float(state.angles[0, 2])
         prev = state.predicted(self.config.prediction)
         seg = self._segment(frame, prev.centre[0])
         obs = self._held_ball(seg, state.parts)
         t1 = time.perf_counter()
         dev = device_step(prev, state.angles, obs, self.shape, self.limits,
-                          self.intrinsics, self.config.step, state.parts)  # fmt: skip
+                          self.intrinsics, self.config.step, state.parts,
+                          jnp.float32(self.rest_twist))  # fmt: skip
         out = jax.device_get(dev)
         t2 = time.perf_counter()
         centre, rotation = np.asarray(out.parts.centre), np.asarray(out.parts.rotation)

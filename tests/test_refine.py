@@ -565,3 +565,75 @@ def test_a_held_digit_keeps_its_abduction_and_twist():
             np.testing.assert_allclose(r_off[first + np.array(scaled)], want, rtol=1e-4)
     with pytest.raises(ValueError):
         RF.RefineConfig(held_posture_sigma=0.0)
+
+
+def test_thumb_twist_residual_matches_numpy():
+    """The thumb-twist term is (free angle 2 − rest twist) / σ, after the temporal terms (last
+    here, with the coupling and contact off); with no rest twist (NaN) it is 0; off, it is
+    absent and the rest is unchanged."""
+    pose = _pose(4)
+    obs, _ = _observe(pose)
+    data = RF.sample_data(obs, INTR, CFG.n_points)
+    params = RF._params_from(pose, pose.palm_rotation)
+    off = dataclasses.replace(CFG, thumb_twist_sigma=None, dip_ratio=None, contact_sigma_mm=None)
+    on = dataclasses.replace(off, thumb_twist_sigma=0.3)
+    rest = -1.1
+    res = {}
+    for name, cfg, twist in (("off", off, rest), ("on", on, rest), ("none", on, None)):
+        prior = RF._Prior.of(pose, twist=twist)
+        res[name] = np.asarray(RF.residuals(params, pose.palm_rotation, data, prior, SHAPE,
+                                            LIMITS, INTR, cfg))  # fmt: skip
+    free = np.asarray(H.free_angles(pose.angles))
+    # the thumb's free angles: CMC flexion, abduction, twist, MCP, IP at 0 … 4
+    assert len(res["on"]) == len(res["off"]) + 1
+    np.testing.assert_allclose(res["on"][:-1], res["off"], rtol=1e-6)
+    np.testing.assert_allclose(res["on"][-1], (free[2] - rest) / 0.3, rtol=1e-5)
+    assert res["none"][-1] == 0.0
+    with pytest.raises(ValueError):
+        RF.RefineConfig(thumb_twist_sigma=-0.1)
+
+
+def test_a_straight_thumbs_twist_comes_from_the_calibration():
+    """The thumb's parts are cylinders: its CMC twist shows only in the plane its MCP and IP
+    bend in, and a straight thumb has none. From the true pose with a straight thumb's twist
+    40° off, the data leave it there; the calibration's twist (``rest_twist``) brings it back.
+    A bent thumb whose calibration is 20° off keeps the twist its data show."""
+    truth = _pose(20, spread=0.15)
+    free = H.free_angles(truth.angles)
+    err = {}
+    for level in (0.0, 0.6):
+        pose = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 0, level)))
+        obs, _ = _observe(pose)
+        twist = float(pose.angles[0, 2])
+        for off, rest_off in ((40.0, 0.0), (0.0, 20.0)):
+            start = H.forward(dataclasses.replace(
+                pose, angles=pose.angles.at[0, 2].add(np.deg2rad(off))), SHAPE)  # fmt: skip
+            for rest in (None, twist + np.deg2rad(rest_off)):
+                r = None if rest is None else jnp.float32(rest)
+                out = _refine(start, start, obs, SHAPE, LIMITS, INTR, CFG, None, r)
+                a, _ = H.joint_angles(out.parts, SHAPE)
+                err[level, off, rest is not None] = abs(np.rad2deg(float(a[0, 2]) - twist))
+    assert err[0.0, 40.0, False] > 25.0 and err[0.0, 40.0, True] < 8.0, err
+    assert err[0.6, 0.0, True] < 3.0, err  # the data win over a calibration 20° off
+
+
+def test_a_thumb_bent_back_closes_at_its_mcp_and_ip():
+    """A thumb closed at its MCP and IP (1.1 rad) with its CMC nearly straight (−10°), as in a
+    fist; the start has it bent back (−25°, −28°). The flexion levels of every joint put its
+    metacarpal 34° or 69° off and LM does not get back from there; the MCP and IP alone at a
+    level (``reopen_thumb_distal``) do."""
+    truth = _pose(9, spread=0.1)
+    free = H.free_angles(truth.angles)
+    closed = free.at[0].set(np.deg2rad(-10.0)).at[np.array([3, 4])].set(1.1)
+    pose = dataclasses.replace(truth, angles=H.angles_from_free(closed))
+    obs, parts = _observe(pose)
+    kp_true = np.asarray(H.keypoints(parts, SHAPE))
+    back = closed.at[np.array([3, 4])].set(jnp.deg2rad(jnp.array([-25.0, -28.0])))
+    start = H.forward(dataclasses.replace(pose, angles=H.angles_from_free(back)), SHAPE)
+    err = {}
+    for distal in (True, False):
+        cfg = dataclasses.replace(CFG, reopen_thumb_distal=distal)
+        out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
+        e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+        err[distal] = (e[1:5].mean(), e[5:].max())  # the thumb's keypoints; the others'
+    assert err[True][0] < 3.0 and err[False][0] > 20.0 and err[True][1] < 3.0, err
