@@ -119,7 +119,12 @@ be arbitrary (without this rule the levels opened the fingers that hold the ball
 Then (``reopen_thumb_distal``) the thumb's MCP and IP alone at each level, its CMC kept: in a
 fist the thumb closes at its MCP and IP (40–50° in ``flex``) while its CMC flexion stays
 small (−20° to 7°), so a level at every joint puts its metacarpal 30–60° off, and a thumb
-bent back had no candidate near the truth.
+bent back had no candidate near the truth. The twist term and these levels were measured
+together (``benchmarks/accuracy.py``, three draws, GOOD / BAD %): ``flex`` 89 / 4, 87 / 5,
+83 / 10 instead of 94 / 3, 83 / 15, 69 / 26; alone the twist term made it worse (81 / 14,
+61 / 33, 63 / 20), the levels alone better (draws 1, 2: 88 / 8, 76 / 15). ``reach`` lost with
+them: 89 / 3, 83 / 8, 66 / 21 instead of 88 / 1, 85 / 4, 82 / 8 (draw 2: the thumb's IP closed
+to 84–88° for a true 33° from frame 95); abduction and cross stay within the aim in every draw.
 
 A frame without usable data (``obs.ok`` False) is not refined.
 """
