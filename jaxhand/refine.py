@@ -514,22 +514,27 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
 # for each finger MCP f, a, PIP, DIP
 DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k + 5))
                    for k in range(5))  # fmt: skip
-_FLEXIONS = (0, 3, 4)  # of the thumb's five; of a finger's four: 0, 2, 3
+_FLEXIONS = ((0, 3, 4), (0, 2, 3))  # among a digit's free angles: the thumb's; a finger's
 _PIP = np.array([DIGIT_FREE[k][2] for k in range(1, 5)])  # the fingers' PIP flexions
 _DIP = np.array([DIGIT_FREE[k][3] for k in range(1, 5)])  # and their DIP flexions
-_THUMB_TWIST = 2  # the thumb's CMC twist among the free angles
-_THUMB_DISTAL = np.array([3, 4])  # and its MCP and IP flexions
+_THUMB_TWIST = DIGIT_FREE[0][2]  # the thumb's CMC twist among the free angles
+_THUMB_DISTAL = np.asarray(DIGIT_FREE[0][3:5])  # and its MCP and IP flexions
 _DIGIT_OF_FREE = np.array([k for k in range(5) for _ in DIGIT_FREE[k]])
-_NON_FLEXION = np.isin(np.arange(21), [1, 2] + [DIGIT_FREE[k][1] for k in range(1, 5)])
+
+
+def _flexion_index(digit: int) -> np.ndarray:
+    """The free-angle indices of digit ``digit``'s flexions."""
+    return np.asarray(DIGIT_FREE[digit])[list(_FLEXIONS[min(digit, 1)])]
+
+
+_NON_FLEXION = ~np.isin(np.arange(21), np.concatenate([_flexion_index(k) for k in range(5)]))
 
 
 def open_angles(free, digit: int, level: float = 0.0):
     """The free angles with digit ``digit`` (0 thumb … 4 little) at flexion ``level`` (rad):
     every flexion of the digit set to it, 0 straightens it (a finger keeps its MCP abduction;
     the thumb keeps its CMC abduction and twist)."""
-    idx = np.asarray(DIGIT_FREE[digit])
-    flex = idx[list(_FLEXIONS)] if digit == 0 else idx[[0, 2, 3]]
-    return free.at[flex].set(level)
+    return free.at[_flexion_index(digit)].set(level)
 
 
 def _surface_gap(tips, ball):
@@ -612,15 +617,19 @@ def refine(
     def pick(m, a, b):  # b where m, else a
         return jax.tree.map(lambda x, y: jnp.where(m, y, x), a, b)
 
+    def keep_better(start, best, cand, allowed=True):
+        """(start, its cost) with ``cand`` in its place where allowed and of lower cost."""
+        cc = cost(cand)
+        better = (cc < best) & allowed
+        return pick(better, start, cand), jnp.where(better, cc, best)
+
     def per_digit(start, candidate, skip=None):
         """Each digit in turn (but the ``skip`` ones): keep candidate(start, digit) where it
         lowers the cost."""
         best = cost(start)
         for digit in range(5):
-            cand = candidate(start, digit)
-            cc = cost(cand)
-            better = cc < best if skip is None else (cc < best) & ~skip[digit]
-            start, best = pick(better, start, cand), jnp.where(better, cc, best)
+            allowed = True if skip is None else ~skip[digit]
+            start, best = keep_better(start, best, candidate(start, digit), allowed)
         return start
 
     solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
@@ -663,12 +672,10 @@ def refine(
             )
         if cfg.reopen_thumb_distal:  # then the thumb's MCP and IP alone, its CMC kept
             best = cost(start)
-            keep_thumb = jnp.asarray(False) if skip is None else skip[0]
+            allowed = True if skip is None else ~skip[0]
             for level in cfg.reopen_levels:
                 cand = dict(start, angles=start["angles"].at[_THUMB_DISTAL].set(level))
-                cc = cost(cand)
-                better = (cc < best) & ~keep_thumb
-                start, best = pick(better, start, cand), jnp.where(better, cc, best)
+                start, best = keep_better(start, best, cand, allowed)
     sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data

@@ -597,7 +597,8 @@ def test_a_straight_thumbs_twist_comes_from_the_calibration():
     """The thumb's parts are cylinders: its CMC twist shows only in the plane its MCP and IP
     bend in, and a straight thumb has none. From the true pose with a straight thumb's twist
     40° off, the data leave it there; the calibration's twist (``rest_twist``) brings it back.
-    A bent thumb whose calibration is 20° off keeps the twist its data show."""
+    A bent thumb whose calibration is 20° off keeps the twist its data show. (No calibration is
+    a NaN rest twist, so that every call shares one compiled refinement.)"""
     truth = _pose(20, spread=0.15)
     free = H.free_angles(truth.angles)
     err = {}
@@ -608,11 +609,10 @@ def test_a_straight_thumbs_twist_comes_from_the_calibration():
         for off, rest_off in ((40.0, 0.0), (0.0, 20.0)):
             start = H.forward(dataclasses.replace(
                 pose, angles=pose.angles.at[0, 2].add(np.deg2rad(off))), SHAPE)  # fmt: skip
-            for rest in (None, twist + np.deg2rad(rest_off)):
-                r = None if rest is None else jnp.float32(rest)
-                out = _refine(start, start, obs, SHAPE, LIMITS, INTR, CFG, None, r)
+            for rest in (np.nan, twist + np.deg2rad(rest_off)):
+                out = _refine(start, start, obs, SHAPE, LIMITS, INTR, CFG, None, jnp.float32(rest))
                 a, _ = H.joint_angles(out.parts, SHAPE)
-                err[level, off, rest is not None] = abs(np.rad2deg(float(a[0, 2]) - twist))
+                err[level, off, bool(np.isfinite(rest))] = abs(np.rad2deg(float(a[0, 2]) - twist))
     assert err[0.0, 40.0, False] > 25.0 and err[0.0, 40.0, True] < 8.0, err
     assert err[0.6, 0.0, True] < 3.0, err  # the data win over a calibration 20° off
 
