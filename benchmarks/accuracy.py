@@ -76,6 +76,7 @@ def figures(report: dict) -> dict:
         "ok": shares.get("OK", 0.0),
         "bad": shares.get("BAD", 0.0),
         "frames": report["frames"],
+        "bad_causes": report.get("bad_causes"),
     }
     row["meets"] = bool(
         row["mean_mm"] is not None
@@ -94,7 +95,8 @@ def _cell(r: dict) -> str:
 
 def table(rows: list[dict], draws: list[int]) -> str:
     """Markdown: one line per recording, a column per draw (mean mm, GOOD % / BAD %), the
-    median over draws and the number of draws meeting the done-when."""
+    median over draws and the number of draws meeting the done-when; then the BAD frames of
+    each draw by cause (``jaxhand.evaluate.bad_causes``)."""
     head = ["recording", *[f"draw {d}" for d in draws], "median", "meets"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     recs = sorted({(r["motion"], r["subject"]) for r in rows},
@@ -112,6 +114,18 @@ def table(rows: list[dict], draws: list[int]) -> str:
         n_meet = sum(r["meets"] for r in got)
         name = motion + (f" (subject {subject})" if subject else "") + f", {got[0]['frames']}"
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {med} | {n_meet}/{len(got)} |")
+    lines += ["", "BAD frames by cause, far / wrong finger (of which touching), "
+              "`jaxhand.evaluate.bad_causes`:", "",
+              "| recording | " + " | ".join(f"draw {d}" for d in draws) + " |",
+              "|" + "---|" * (1 + len(draws))]  # fmt: skip
+    for motion, subject in recs:
+        mine = {r["draw"]: r for r in rows if (r["motion"], r["subject"]) == (motion, subject)}
+        cells = []
+        for d in draws:
+            c = mine[d].get("bad_causes") if d in mine else None
+            cells.append(f"{c['far']} / {c['wrong_finger']} ({c['touching']})" if c else "–")
+        name = motion + (f" (subject {subject})" if subject else "")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

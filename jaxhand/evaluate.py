@@ -109,6 +109,28 @@ def grade_frames(pred, gt, *, present=None, good_mm=GOOD_MM, bad_mm=BAD_MM) -> n
     return grades
 
 
+def bad_causes(pred, gt, *, good_mm=GOOD_MM, bad_mm=BAD_MM) -> dict[str, int]:
+    """Why the BAD frames (``grade_frames``) are BAD, as frame counts: ``far`` a fingertip more
+    than ``bad_mm`` off; ``wrong_finger`` none, but a tip nearer another finger's true tip
+    than its own; ``touching``, among those, every keypoint within ``good_mm`` of the truth —
+    fingertips that touch (a fist, a pinch) lie a few mm apart, so an error of a few mm
+    towards the neighbour grades the frame BAD though no finger is confused with another.
+    A reading aid beside the grades, not a grade: the done-when counts every BAD frame."""
+    pred, gt = _check_kp(pred, "pred"), _check_kp(gt, "gt")
+    grades = grade_frames(pred, gt, good_mm=good_mm, bad_mm=bad_mm)
+    known = np.all(np.isfinite(gt), axis=-1)
+    err_k = np.where(known, keypoint_errors(pred, gt), 0.0)
+    bad = grades == "BAD"
+    far = bad & np.any(err_k[:, H.TIP_KEYPOINTS] > bad_mm, axis=1)
+    wrong = bad & ~far
+    touching = wrong & np.all(err_k <= good_mm, axis=1)
+    return {
+        "far": int(far.sum()),
+        "wrong_finger": int(wrong.sum()),
+        "touching": int(touching.sum()),
+    }
+
+
 def grade_shares(grades) -> dict[str, float]:
     """Share of frames of each grade (they sum to 1 over all graded frames)."""
     g = np.asarray(grades, object)
@@ -260,6 +282,7 @@ def summarize(
         "thresholds_mm": {"good": good_mm, "bad": bad_mm},
         "counts": counts,
         "shares": grade_shares(grades),
+        "bad_causes": bad_causes(pred, gt, good_mm=good_mm, bad_mm=bad_mm),
         "keypoint_error_mm": {
             "mean": _nanmean(e),
             "median": float(np.nanmedian(e)) if np.isfinite(e).any() else None,

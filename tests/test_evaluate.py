@@ -56,6 +56,23 @@ def test_tip_on_wrong_finger_is_bad():
     assert ev.grade_frames(pred2, gt)[0] == "OK"
 
 
+def test_bad_causes_tell_a_far_tip_from_touching_fingertips():
+    """Three BAD frames: a thumb tip 50 mm off (far); the index tip on the middle fingertip
+    (wrong finger, 20–40 mm off); and, with the true thumb and index tips 6 mm apart, a thumb
+    tip 4 mm off towards the index (wrong finger, touching: every keypoint within 20 mm)."""
+    gt = truth(4)
+    pred = gt.copy()
+    pred[0, 4] += [0.0, 0.0, 50.0]
+    pred[1, 8] = gt[1, 12] + [0.0, 0.0, 1.0]
+    gt[2, 4] = gt[2, 8] + [6.0, 0.0, 0.0]
+    pred[2] = gt[2]
+    pred[2, 4] = gt[2, 4] - [4.0, 0.0, 0.0]
+    grades = ev.grade_frames(pred, gt)
+    assert list(grades) == ["BAD", "BAD", "BAD", "GOOD"]
+    assert ev.bad_causes(pred, gt) == {"far": 1, "wrong_finger": 2, "touching": 1}
+    assert ev.summarize(pred, gt)["bad_causes"] == ev.bad_causes(pred, gt)
+
+
 def test_missing_and_failed_frames_are_counted():
     gt = truth(5)
     pred = gt[:4].copy()  # frame 4 missing
