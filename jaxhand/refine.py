@@ -37,14 +37,6 @@ mis-segmented pixel cannot drag the hand):
   observation's crop nothing is known and the term is 0;
 * **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
 * **temporal** — wrist position, palm rotation and free angles against the previous frame's;
-  the angles at ``temporal_angle_sigma``, 15° a frame (our synthetic hands move a joint at most
-  6.4° a frame, 3.4° at the 99th percentile; at 30 fps 15° is 450°/s). It was 25°: with 15°
-  the step from the truth (``benchmarks/from_truth.py``) is as good or better in every
-  recording (``reach`` BAD 4 frames → 1, ``fast`` 31 % → 27 %), and the free runs
-  (``benchmarks/accuracy.py``, three draws) meet the aim in 9 of 12 abduction, flex, reach
-  and cross runs instead of 8 — flex 87 / 7, 90 / 4, 90 / 5 % GOOD / BAD for 89 / 4, 87 / 5,
-  83 / 10; reach 83 / 10, 89 / 3, 67 / 26 for 89 / 3, 83 / 8, 66 / 21: within the draws'
-  spread there;
 * **thumb twist** — the thumb's CMC twist (its axial rotation) against the calibration's
   (``rest_twist``: the fit to ``init.json``), scale ``thumb_twist_sigma`` (10°). The thumb's
   parts are cylinders, so its twist shows only in the plane its MCP and IP bend in: a straight
@@ -80,18 +72,17 @@ mis-segmented pixel cannot drag the hand):
   from 92 to 138).
   **Held posture**: a digit the contact term holds keeps its abduction and twist (the thumb's
   CMC abduction and twist, a finger's MCP abduction): their temporal term's scale is
-  ``held_posture_sigma`` (1°) instead of ``temporal_angle_sigma`` (25° when this was measured,
-  15° now), and only its flexions close it round the ball. A grasp sets the thumb's opposition
-  (abduction, axial rotation) and closes by flexion; with its tip pinned (contact, opposition)
-  the thumb's 5-DoF chain keeps a 2-DoF null space that the data, behind the ball, do not see.
-  In ``reach`` the true thumb holds CMC abduction 50° and twist −72° from frame 98 to the end;
-  without the rule the tracked thumb's drifted to between −20° and 54° and −79° and 8° over
-  frames 98–139 (three draws; its tip on the ball, its keypoints a median 19–20 mm off over
-  104–136, worst 34–44 mm); with it they stay within 46–69° and −89° to −70° (median 7–8 mm,
-  worst 22–27). ``reach`` over three draws: 4.6 / 4.4 / 5.0 mm, 88 / 85 / 82 % GOOD, 1 / 4 / 8 %
-  BAD, for 5.5 / 5.6 / 6.0, 66 / 64 / 47 %, 7 / 14 / 32 % without (``benchmarks/accuracy.py``).
-  A digit not held (no ball, or seen) keeps ``temporal_angle_sigma``: the other recordings' runs
-  were bit-identical.
+  ``held_posture_sigma`` (1°) instead of ``temporal_angle_sigma`` (25°), and only its
+  flexions close it round the ball. A grasp sets the thumb's opposition (abduction, axial
+  rotation) and closes by flexion; with its tip pinned (contact, opposition) the thumb's 5-DoF
+  chain keeps a 2-DoF null space that the data, behind the ball, do not see. In ``reach`` the
+  true thumb holds CMC abduction 50° and twist −72° from frame 98 to the end; without the
+  rule the tracked thumb's drifted to between −20° and 54° and −79° and 8° over frames 98–139
+  (three draws; its tip on the ball, its keypoints a median 19–20 mm off over 104–136, worst
+  34–44 mm); with it they stay within 46–69° and −89° to −70° (median 7–8 mm, worst 22–27).
+  ``reach`` over three draws: 4.6 / 4.4 / 5.0 mm, 88 / 85 / 82 % GOOD, 1 / 4 / 8 % BAD, for
+  5.5 / 5.6 / 6.0, 66 / 64 / 47 %, 7 / 14 / 32 % without (``benchmarks/accuracy.py``). A digit
+  not held (no ball, or seen) keeps 25°: the other recordings' runs are bit-identical.
 
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
@@ -200,7 +191,7 @@ class RefineConfig:
     limit_sigma: float = float(np.deg2rad(2.0))
     temporal_wrist_sigma_mm: float = 30.0
     temporal_rotation_sigma: float = float(np.deg2rad(20.0))
-    temporal_angle_sigma: float = float(np.deg2rad(15.0))
+    temporal_angle_sigma: float = float(np.deg2rad(25.0))
     occluder_margin_mm: float | None = 15.0
     occluded_robust: float = 1.0
     from_previous: bool = True
