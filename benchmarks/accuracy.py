@@ -101,8 +101,10 @@ def table(rows: list[dict], draws: list[int]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     recs = sorted({(r["motion"], r["subject"]) for r in rows},
                   key=lambda x: (MOTIONS.index(x[0]), x[1]))  # fmt: skip
+    by_rec = {rec: {r["draw"]: r for r in rows if (r["motion"], r["subject"]) == rec}
+              for rec in recs}  # fmt: skip
     for motion, subject in recs:
-        mine = {r["draw"]: r for r in rows if (r["motion"], r["subject"]) == (motion, subject)}
+        mine = by_rec[motion, subject]
         cells = [_cell(mine[d]) if d in mine else "–" for d in draws]
         got = [mine[d] for d in draws if d in mine]
         med = "–"
@@ -119,7 +121,7 @@ def table(rows: list[dict], draws: list[int]) -> str:
               "| recording | " + " | ".join(f"draw {d}" for d in draws) + " |",
               "|" + "---|" * (1 + len(draws))]  # fmt: skip
     for motion, subject in recs:
-        mine = {r["draw"]: r for r in rows if (r["motion"], r["subject"]) == (motion, subject)}
+        mine = by_rec[motion, subject]
         cells = []
         for d in draws:
             c = mine[d].get("bad_causes") if d in mine else None

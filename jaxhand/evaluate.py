@@ -94,19 +94,23 @@ def grade_frames(pred, gt, *, present=None, good_mm=GOOD_MM, bad_mm=BAD_MM) -> n
     lacks (MISSING); a NaN predicted keypoint where the truth is known makes a frame FAILED.
     Keypoints whose truth is NaN are left out of the criteria."""
     pred, gt = _check_kp(pred, "pred"), _check_kp(gt, "gt")
-    T = len(gt)
-    present = np.ones(T, bool) if present is None else np.asarray(present, bool)
-    known = np.all(np.isfinite(gt), axis=-1)  # (T, 21)
-    nan_pred = ~np.all(np.isfinite(pred), axis=-1) & known
-    err = keypoint_errors(pred, gt)
-    err_k = np.where(known, err, 0.0)
-    tip_err = err_k[:, H.TIP_KEYPOINTS]
-    bad = np.any(tip_err > bad_mm, axis=1) | np.any(wrong_finger(pred, gt), axis=1)
-    good = np.all(err_k <= good_mm, axis=1)
-    grades = np.where(bad, "BAD", np.where(good, "GOOD", "OK")).astype(object)
-    grades[np.any(nan_pred, axis=1)] = "FAILED"
+    present = np.ones(len(gt), bool) if present is None else np.asarray(present, bool)
+    far, wrong, good, failed = _criteria(pred, gt, good_mm, bad_mm)
+    grades = np.where(far | wrong, "BAD", np.where(good, "GOOD", "OK")).astype(object)
+    grades[failed] = "FAILED"
     grades[~present] = "MISSING"
     return grades
+
+
+def _criteria(pred, gt, good_mm, bad_mm):
+    """(T,) masks of the grades' criteria: a fingertip beyond ``bad_mm``; a tip on the wrong
+    finger; every keypoint within ``good_mm``; a NaN prediction where the truth is known."""
+    known = np.all(np.isfinite(gt), axis=-1)  # (T, 21)
+    failed = np.any(~np.all(np.isfinite(pred), axis=-1) & known, axis=1)
+    err_k = np.where(known, keypoint_errors(pred, gt), 0.0)
+    far = np.any(err_k[:, H.TIP_KEYPOINTS] > bad_mm, axis=1)
+    wrong = np.any(wrong_finger(pred, gt), axis=1)
+    return far, wrong, np.all(err_k <= good_mm, axis=1), failed
 
 
 def bad_causes(pred, gt, *, good_mm=GOOD_MM, bad_mm=BAD_MM) -> dict[str, int]:
@@ -117,17 +121,12 @@ def bad_causes(pred, gt, *, good_mm=GOOD_MM, bad_mm=BAD_MM) -> dict[str, int]:
     towards the neighbour grades the frame BAD though no finger is confused with another.
     A reading aid beside the grades, not a grade: the done-when counts every BAD frame."""
     pred, gt = _check_kp(pred, "pred"), _check_kp(gt, "gt")
-    grades = grade_frames(pred, gt, good_mm=good_mm, bad_mm=bad_mm)
-    known = np.all(np.isfinite(gt), axis=-1)
-    err_k = np.where(known, keypoint_errors(pred, gt), 0.0)
-    bad = grades == "BAD"
-    far = bad & np.any(err_k[:, H.TIP_KEYPOINTS] > bad_mm, axis=1)
-    wrong = bad & ~far
-    touching = wrong & np.all(err_k <= good_mm, axis=1)
+    far, wrong, good, failed = _criteria(pred, gt, good_mm, bad_mm)
+    far, wrong = far & ~failed, wrong & ~far & ~failed
     return {
         "far": int(far.sum()),
         "wrong_finger": int(wrong.sum()),
-        "touching": int(touching.sum()),
+        "touching": int((wrong & good).sum()),
     }
 
 

@@ -623,18 +623,19 @@ def refine(
         better = (cc < best) & allowed
         return pick(better, start, cand), jnp.where(better, cc, best)
 
-    def per_digit(start, candidate, skip=None):
+    def per_digit(start, best, candidate, skip=None):
         """Each digit in turn (but the ``skip`` ones): keep candidate(start, digit) where it
-        lowers the cost."""
-        best = cost(start)
+        lowers the cost; (start, its cost), ``best`` the cost of ``start`` (None: unknown)."""
+        best = cost(start) if best is None else best
         for digit in range(5):
             allowed = True if skip is None else ~skip[digit]
             start, best = keep_better(start, best, candidate(start, digit), allowed)
-        return start
+        return start, best
 
     solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
     start = from_max_sum = _params_from(pose0, base)
     c0 = cost(start)
+    best = None  # the cost of start, once a candidate has been compared with it
     if cfg.from_previous:
         other = _params_from(prev_pose, base)
         c_other = cost(other)
@@ -651,7 +652,7 @@ def refine(
                 idx = np.asarray(DIGIT_FREE[digit])
                 return dict(p, angles=p["angles"].at[idx].set(alt[idx]))
 
-            start = per_digit(start, from_other)
+            start, best = per_digit(start, best, from_other)
     else:
         use_prev = jnp.asarray(False)
     if cfg.reopen:  # a digit stuck folded while it opened: no gradient reaches it (robust loss)
@@ -663,15 +664,16 @@ def refine(
                 occluded_share(at, shape, data, intr, cfg.occluder_margin_mm) > cfg.reopen_occluded
             )
         for level in cfg.reopen_levels:
-            start = per_digit(
+            start, best = per_digit(
                 start,
+                best,
                 lambda p, digit, level=level: dict(
                     p, angles=open_angles(p["angles"], digit, level)
                 ),
                 skip,
             )
         if cfg.reopen_thumb_distal:  # then the thumb's MCP and IP alone, its CMC kept
-            best = cost(start)
+            best = cost(start) if best is None else best
             allowed = True if skip is None else ~skip[0]
             for level in cfg.reopen_levels:
                 cand = dict(start, angles=start["angles"].at[_THUMB_DISTAL].set(level))
