@@ -36,7 +36,17 @@ mis-segmented pixel cannot drag the hand):
   thumb hidden behind a ball onto the visible fingers (``reach``, frames 95–135). Outside the
   observation's crop nothing is known and the term is 0;
 * **limits** — how far each angle lies outside the joint limits (``JointLimits.distance``);
-* **temporal** — wrist position, palm rotation and free angles against the previous frame's;
+* **temporal** — wrist position, palm rotation and free angles against the previous frame's.
+  The angles' term is bounded: each angle's step Δ enters as ρ(Δ/σ) with σ
+  ``temporal_angle_sigma`` (15°) and c ``temporal_angle_robust`` (2), so a step of a few
+  degrees costs about (Δ/15°)², and leaving a wrong pose costs at most c² = 4 an angle. The
+  tight scale holds a joint from jumping to a near-tie in the data (the synthetic hands move a
+  joint at most 6.4° a frame, 99th percentile 3.4°); the bound lets a digit the previous pose
+  got wrong (folded onto its neighbour, a thumb twisted 40°) leave it. Unbounded, 25° was the
+  compromise between the two, and 15° held such digits (four recovery tests of
+  ``tests/test_refine.py`` failed with it). Free runs over three draws
+  (``benchmarks/accuracy.py``), BAD frames: ``reach`` 16 instead of 57 with 25° (the aim met in
+  3 draws of 3 instead of 1), ``flex`` 56 instead of 58 (1 of 3 either way, other draws);
 * **thumb twist** — the thumb's CMC twist (its axial rotation) against the calibration's
   (``rest_twist``: the fit to ``init.json``), scale ``thumb_twist_sigma`` (10°). The thumb's
   parts are cylinders, so its twist shows only in the plane its MCP and IP bend in: a straight
@@ -72,7 +82,7 @@ mis-segmented pixel cannot drag the hand):
   from 92 to 138).
   **Held posture**: a digit the contact term holds keeps its abduction and twist (the thumb's
   CMC abduction and twist, a finger's MCP abduction): their temporal term's scale is
-  ``held_posture_sigma`` (1°) instead of ``temporal_angle_sigma`` (25°), and only its
+  ``held_posture_sigma`` (1°, unbounded) instead of ``temporal_angle_sigma``, and only its
   flexions close it round the ball. A grasp sets the thumb's opposition (abduction, axial
   rotation) and closes by flexion; with its tip pinned (contact, opposition) the thumb's 5-DoF
   chain keeps a 2-DoF null space that the data, behind the ball, do not see. In ``reach`` the
@@ -81,8 +91,9 @@ mis-segmented pixel cannot drag the hand):
   (three draws; its tip on the ball, its keypoints a median 19–20 mm off over 104–136, worst
   34–44 mm); with it they stay within 46–69° and −89° to −70° (median 7–8 mm, worst 22–27).
   ``reach`` over three draws: 4.6 / 4.4 / 5.0 mm, 88 / 85 / 82 % GOOD, 1 / 4 / 8 % BAD, for
-  5.5 / 5.6 / 6.0, 66 / 64 / 47 %, 7 / 14 / 32 % without (``benchmarks/accuracy.py``). A digit
-  not held (no ball, or seen) keeps 25°: the other recordings' runs are bit-identical.
+  5.5 / 5.6 / 6.0, 66 / 64 / 47 %, 7 / 14 / 32 % without (``benchmarks/accuracy.py``; both
+  with the angles' temporal scale 25°, unbounded, as it then was). A digit not held (no ball,
+  or seen) keeps ``temporal_angle_sigma``: the other recordings' runs were bit-identical.
 
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
@@ -174,6 +185,8 @@ class RefineConfig:
     ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
     ``contact_touch_mm`` how close to the ball's surface a fingertip touches it,
     ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there;
+    ``temporal_angle_robust`` the angles' temporal bound c (module doc, **temporal**; None:
+    unbounded, quadratic);
     ``held_posture_sigma`` the temporal scale of a held digit's abduction and twist (module
     doc, **held posture**; None: ``temporal_angle_sigma`` like every angle);
     ``dip_ratio`` / ``dip_sigma`` the DIP–PIP coupling (module doc; None: off);
@@ -191,7 +204,8 @@ class RefineConfig:
     limit_sigma: float = float(np.deg2rad(2.0))
     temporal_wrist_sigma_mm: float = 30.0
     temporal_rotation_sigma: float = float(np.deg2rad(20.0))
-    temporal_angle_sigma: float = float(np.deg2rad(25.0))
+    temporal_angle_sigma: float = float(np.deg2rad(15.0))
+    temporal_angle_robust: float | None = 2.0
     occluder_margin_mm: float | None = 15.0
     occluded_robust: float = 1.0
     from_previous: bool = True
@@ -228,6 +242,8 @@ class RefineConfig:
             sig = sig + (self.contact_sigma_mm, self.contact_touch_mm, self.contact_reach_mm)
         if self.held_posture_sigma is not None:
             sig = sig + (self.held_posture_sigma,)
+        if self.temporal_angle_robust is not None:
+            sig = sig + (self.temporal_angle_robust,)
         if self.thumb_twist_sigma is not None:
             sig = sig + (self.thumb_twist_sigma,)
         if self.dip_ratio is not None:
@@ -482,9 +498,13 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_wrist = (pose.wrist - prior.wrist) / cfg.temporal_wrist_sigma_mm
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
     r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
+    # bounded: a small step costs (Δ/σ)², leaving a wrong pose at most c² (module doc)
+    r_step = r_ang if cfg.temporal_angle_robust is None else _rho(r_ang, cfg.temporal_angle_robust)
     if cfg.held_posture_sigma is not None and cfg.contact_sigma_mm is not None:
         held = prior.contact[_DIGIT_OF_FREE] & _NON_FLEXION
-        r_ang = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_ang)
+        r_ang = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_step)
+    else:
+        r_ang = r_step
     r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang]
     if cfg.thumb_twist_sigma is not None:  # the thumb's CMC twist stays the calibration's
         known = jnp.isfinite(prior.twist)

@@ -70,7 +70,18 @@ def _observe(pose, shape=SHAPE):
     return make_observation(depth, mask, np.asarray(parts.centre[0]), INTR), parts
 
 
-_refine = jax.jit(RF.refine, static_argnames=("intr", "cfg"))
+_refine_jit = jax.jit(RF.refine, static_argnames=("intr", "cfg"))
+_residuals = jax.jit(RF.residuals, static_argnames=("intr", "cfg"))
+
+
+def _refine(parts, previous, obs, shape, limits, intr, cfg, predicted=None, rest_twist=np.nan):
+    """``RF.refine``, jitted. With no motion model the predicted pose is ``previous`` (the same
+    starts and the same hidden digits as None: the moved start is the previous one) and with
+    no calibration the rest twist is NaN (the term is 0), so that every call with one
+    configuration shares one compilation (each costs ~20–30 s on two cores)."""
+    predicted = previous if predicted is None else predicted
+    return _refine_jit(parts, previous, obs, shape, limits, intr, cfg, predicted,
+                       jnp.float32(rest_twist))  # fmt: skip
 
 
 def test_part_distance_matches_numpy_model_distance():
@@ -286,6 +297,10 @@ def test_config_rejects_bad_values():
 # digit was reopened)
 BLIND = dataclasses.replace(CFG, occluder_margin_mm=None, occluded_robust=CFG.robust, reopen=False)
 NO_REOPEN = dataclasses.replace(CFG, reopen=False)
+# the flexion levels without the rules that restrict them (a digit behind an object) and add
+# to them (the thumb's MCP and IP alone): the two tests that need one of these rules off have
+# no object near the thumb, so one compilation serves both
+UNRULED = dataclasses.replace(CFG, reopen_occluded=None, reopen_thumb_distal=False)
 
 
 def _render_parts(pose):
@@ -451,12 +466,11 @@ def test_a_digit_behind_an_object_is_not_reopened():
     start = H.forward(folded, SHAPE)
     kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
     errs = {}
-    for occ in (0.5, None):
-        cfg = dataclasses.replace(CFG, reopen=True, reopen_levels=(0.0, 0.6, 1.2),
-                                  reopen_occluded=occ)  # fmt: skip
+    for occ, cfg in ((0.5, CFG), (None, UNRULED)):
         out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         errs[occ] = e[5:9].mean()
+    assert CFG.reopen_occluded == 0.5 and CFG.reopen_levels == (0.0, 0.6, 1.2)
     assert errs[0.5] > 15.0 and errs[None] < 3.0, errs
 
 
@@ -523,8 +537,8 @@ def test_dip_coupling_residual_matches_numpy():
     params = RF._params_from(pose, pose.palm_rotation)
     off = dataclasses.replace(CFG, dip_ratio=None, contact_sigma_mm=None)
     on = dataclasses.replace(off, dip_ratio=0.6, dip_sigma=0.2)
-    r_off, r_on = (np.asarray(RF.residuals(params, pose.palm_rotation, data, prior, SHAPE,
-                                           LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
+    r_off, r_on = (np.asarray(_residuals(params, pose.palm_rotation, data, prior, SHAPE,
+                                        LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
     free = np.asarray(H.free_angles(pose.angles))
     # finger k's free angles: MCP flexion, MCP abduction, PIP, DIP at 4k+1 … 4k+4
     want = [(free[4 * k + 4] - 0.6 * free[4 * k + 3]) / 0.2 for k in range(1, 5)]
@@ -537,12 +551,13 @@ def test_dip_coupling_residual_matches_numpy():
         RF.RefineConfig(dip_sigma=0.0)
 
 
-def test_a_held_digit_keeps_its_abduction_and_twist():
-    """The held posture: for a digit the contact term holds, the temporal residuals of its
-    abduction and twist (the thumb's CMC abduction and twist, free angles 1 and 2; a finger's
-    MCP abduction, 4k + 2) are scaled by ``held_posture_sigma`` instead of
-    ``temporal_angle_sigma``; every other residual, and every residual of a digit not held,
-    is unchanged."""
+def test_temporal_angles_are_bounded_and_a_held_digits_posture_is_not():
+    """The angles' temporal residuals are ρ(Δ/σ) = (Δ/σ)/√(1 + (Δ/σ/c)²) with σ
+    ``temporal_angle_sigma`` and c ``temporal_angle_robust`` (NumPy; None: Δ/σ). The held
+    posture: for a digit the contact term holds, the residuals of its abduction and twist (the
+    thumb's CMC abduction and twist, free angles 1 and 2; a finger's MCP abduction, 4k + 2) are
+    Δ/``held_posture_sigma`` instead, unbounded; every other residual, and every residual of a
+    digit not held, is unchanged."""
     pose = _pose(3)
     obs, _ = _observe(pose)
     data = RF.sample_data(obs, INTR, CFG.n_points)
@@ -550,21 +565,27 @@ def test_a_held_digit_keeps_its_abduction_and_twist():
     params = RF._params_from(moved, pose.palm_rotation)
     off = dataclasses.replace(CFG, held_posture_sigma=None)
     on = dataclasses.replace(CFG, held_posture_sigma=0.02)
+    linear = dataclasses.replace(off, temporal_angle_robust=None)
+    sigma, c = CFG.temporal_angle_sigma, CFG.temporal_angle_robust
+    assert c is not None  # the defaults bound the term
     held = jnp.array([True, False, True, False, False])  # the thumb and the middle finger
     for contact, scaled in ((held, [1, 2, 10]), (jnp.zeros(5, bool), [])):
         prior = RF._Prior.of(pose, contact, jnp.full(3, jnp.nan))
-        r_off, r_on = (np.asarray(RF.residuals(params, pose.palm_rotation, data, prior, SHAPE,
-                                               LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
+        r_off, r_on, r_lin = (np.asarray(_residuals(params, pose.palm_rotation, data, prior,
+                              SHAPE, LIMITS, INTR, k)) for k in (off, on, linear))  # fmt: skip
+        # the 21 angle residuals, in free-angle order (hand.FREE_DOF): only they are bounded
+        ang = np.flatnonzero(~np.isclose(r_lin, r_off, rtol=1e-6, atol=1e-7))
+        assert len(ang) == 21 and np.all(np.diff(ang) == 1), ang
+        np.testing.assert_allclose(r_lin[ang], 0.1 / sigma, rtol=1e-4)
+        r = 0.1 / sigma
+        np.testing.assert_allclose(r_off[ang], r / np.sqrt(1 + (r / c) ** 2), rtol=1e-4)
         changed = np.flatnonzero(~np.isclose(r_on, r_off, rtol=1e-6, atol=1e-7))
-        ratio = CFG.temporal_angle_sigma / 0.02
-        assert len(changed) == len(scaled), (changed, scaled)
-        if scaled:  # the temporal angle residuals, in free-angle order (hand.FREE_DOF)
-            np.testing.assert_allclose(r_on[changed], ratio * r_off[changed], rtol=1e-5)
-            first = changed[0] - scaled[0]  # where the 21 angle residuals start
-            want = 0.1 / CFG.temporal_angle_sigma
-            np.testing.assert_allclose(r_off[first + np.array(scaled)], want, rtol=1e-4)
+        np.testing.assert_array_equal(changed, ang[scaled])
+        np.testing.assert_allclose(r_on[changed], 0.1 / 0.02, rtol=1e-4)
     with pytest.raises(ValueError):
         RF.RefineConfig(held_posture_sigma=0.0)
+    with pytest.raises(ValueError):
+        RF.RefineConfig(temporal_angle_robust=0.0)
 
 
 def test_thumb_twist_residual_matches_numpy():
@@ -581,8 +602,8 @@ def test_thumb_twist_residual_matches_numpy():
     res = {}
     for name, cfg, twist in (("off", off, rest), ("on", on, rest), ("none", on, None)):
         prior = RF._Prior.of(pose, twist=twist)
-        res[name] = np.asarray(RF.residuals(params, pose.palm_rotation, data, prior, SHAPE,
-                                            LIMITS, INTR, cfg))  # fmt: skip
+        res[name] = np.asarray(_residuals(params, pose.palm_rotation, data, prior, SHAPE,
+                                         LIMITS, INTR, cfg))  # fmt: skip
     free = np.asarray(H.free_angles(pose.angles))
     # the thumb's free angles: CMC flexion, abduction, twist, MCP, IP at 0 … 4
     assert len(res["on"]) == len(res["off"]) + 1
@@ -610,7 +631,7 @@ def test_a_straight_thumbs_twist_comes_from_the_calibration():
             start = H.forward(dataclasses.replace(
                 pose, angles=pose.angles.at[0, 2].add(np.deg2rad(off))), SHAPE)  # fmt: skip
             for rest in (np.nan, twist + np.deg2rad(rest_off)):
-                out = _refine(start, start, obs, SHAPE, LIMITS, INTR, CFG, None, jnp.float32(rest))
+                out = _refine(start, start, obs, SHAPE, LIMITS, INTR, CFG, None, rest)
                 a, _ = H.joint_angles(out.parts, SHAPE)
                 err[level, off, bool(np.isfinite(rest))] = abs(np.rad2deg(float(a[0, 2]) - twist))
     assert err[0.0, 40.0, False] > 25.0 and err[0.0, 40.0, True] < 8.0, err
@@ -631,8 +652,7 @@ def test_a_thumb_bent_back_closes_at_its_mcp_and_ip():
     back = closed.at[np.array([3, 4])].set(jnp.deg2rad(jnp.array([-25.0, -28.0])))
     start = H.forward(dataclasses.replace(pose, angles=H.angles_from_free(back)), SHAPE)
     err = {}
-    for distal in (True, False):
-        cfg = dataclasses.replace(CFG, reopen_thumb_distal=distal)
+    for distal, cfg in ((True, CFG), (False, UNRULED)):  # (no object: occlusion rule idle)
         out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         err[distal] = (e[1:5].mean(), e[5:].max())  # the thumb's keypoints; the others'
