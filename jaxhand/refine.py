@@ -499,13 +499,11 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     r_rot = rot.log_so3(prior.rotation.T @ pose.palm_rotation) / cfg.temporal_rotation_sigma
     r_ang = (params["angles"] - prior.angles) / cfg.temporal_angle_sigma
     # bounded: a small step costs (Δ/σ)², leaving a wrong pose at most c² (module doc)
-    r_step = r_ang if cfg.temporal_angle_robust is None else _rho(r_ang, cfg.temporal_angle_robust)
+    r_free = r_ang if cfg.temporal_angle_robust is None else _rho(r_ang, cfg.temporal_angle_robust)
     if cfg.held_posture_sigma is not None and cfg.contact_sigma_mm is not None:
         held = prior.contact[_DIGIT_OF_FREE] & _NON_FLEXION
-        r_ang = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_step)
-    else:
-        r_ang = r_step
-    r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_ang]
+        r_free = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_free)
+    r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_free]
     if cfg.thumb_twist_sigma is not None:  # the thumb's CMC twist stays the calibration's
         known = jnp.isfinite(prior.twist)
         gap = params["angles"][_THUMB_TWIST] - jnp.where(known, prior.twist, 0.0)
@@ -655,7 +653,10 @@ def refine(
     solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
     start = from_max_sum = _params_from(pose0, base)
     c0 = cost(start)
-    best = None  # the cost of start, once a candidate has been compared with it
+    # the cost of start, once a candidate has been compared with it (recomputed after the
+    # whole-pose choice: carrying the chosen start's cost instead changes the rounding, 2e-4 mm
+    # on frame 1, and a chaotic run goes another way from there)
+    best = None
     if cfg.from_previous:
         other = _params_from(prev_pose, base)
         c_other = cost(other)
