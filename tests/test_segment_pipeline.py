@@ -224,3 +224,42 @@ def test_hand_split_from_the_seed_is_kept():
     r0 = Segmenter(KINECT_V1, config=off, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
     assert _iou(r.hand_mask, hand) > 0.95
     assert _iou(r0.hand_mask, hand) < _iou(r.hand_mask, hand) - 0.1  # the thesis's rule loses it
+
+
+def test_a_failed_arm_fit_is_tried_again_from_where_the_data_lead(monkeypatch):
+    """A hand point off the hand (a tracker's guess lagging a fast arm) seeds the region at the
+    hand's edge and the arm fit fails. Here the fit is made to fail whenever the hand point
+    lies more than 25 mm from the palm: the frame is segmented again from the mean-shifted
+    hand point (``next_hand_point``), which lies on the hand, the arm is found there and the
+    hand mask is the hand's (``arm_retry``). When the second try fails too, the first result
+    stands, with the memory it left (as without the rule)."""
+    import jaxhand.segment.pipeline as pipeline
+    from jaxhand.segment.arm import ArmFit
+
+    s = seated_scene(distance=1300.0)
+    f = _frame(s)
+    real_fit = pipeline.fit_arm
+    reach = {"mm": 25.0}
+
+    def picky_fit(points, normals, hand_point, **kwargs):
+        if np.linalg.norm(np.asarray(hand_point) - s["palm"]) > reach["mm"]:
+            return ArmFit.failed(len(points))
+        return real_fit(points, normals, hand_point, **kwargs)
+
+    monkeypatch.setattr(pipeline, "fit_arm", picky_fit)
+    off_hand = s["palm"] + np.array([0.0, 0.0, 40.0])
+    off = Segmenter(KINECT_V1, config=SegmentConfig(arm_retry=False), skin=SKIN, seed=0)
+    r0 = off.segment(f, hand_point=off_hand)
+    assert "no_arm" in r0.flags and _iou(r0.hand_mask, s["hand"]) < 0.75
+    seg = Segmenter(KINECT_V1, skin=SKIN, seed=0)
+    r = seg.segment(f, hand_point=off_hand)
+    assert "arm_retry" in r.flags and "no_arm" not in r.flags and r.ok
+    assert np.linalg.norm(r.hand_point - s["palm"]) < 25.0  # where the data led
+    assert np.linalg.norm(r.arm.wrist - s["arm"][2]) < 10.0 and seg.last_arm is r.arm
+    assert _iou(r.hand_mask, s["hand"]) > 0.95
+    reach["mm"] = 5.0  # the second try fails as well
+    seg = Segmenter(KINECT_V1, skin=SKIN, seed=0)
+    r1 = seg.segment(f, hand_point=off_hand)
+    assert "no_arm" in r1.flags and "arm_retry" not in r1.flags
+    assert np.array_equal(r1.hand_mask, r0.hand_mask)
+    assert np.allclose(seg.last_hand_point, off.last_hand_point) and seg.last_arm is None

@@ -81,6 +81,8 @@ class SegmentConfig:
     # palm offset less this slack: a fit whose wrist lies in the palm is cut palm_offset_mm
     # behind the hand point instead (flag ``wrist_in_palm``; None: the fit's wrist, as the thesis)
     wrist_slack_mm: float | None = 15.0
+    # a failed arm fit is tried once more from the hand point the data lead to (Segmenter.segment)
+    arm_retry: bool = True
     arm_keep: float = 0.6  # a wrist cut keeping less than this share of the hand-point ball
     # (the hand without an arm fit) disagrees with the hand: the ball is used (Segmenter._cuts_palm)
     rescue_above_plane_mm: float = 4.0  # plane pixels this far above it, touching the hand
@@ -101,7 +103,8 @@ class SegmentResult:
     fit's wrist lay in the palm: the hand is cut behind the hand point instead,
     ``Segmenter._wrist_cut``), ``arm_cuts_palm`` (the arm fit's wrist cut keeps much less than
     the ball around the hand point: the hand is then that ball, as without an arm),
-    ``few_hand_points``, ``error``).
+    ``arm_retry`` (the arm was found on a second try from the hand point the data lead to:
+    ``Segmenter.segment``), ``few_hand_points``, ``error``).
     ``next_hand_point`` is this frame's palm estimate (the hand point rule without a tracker);
     ``ball`` the small object found near the hand (centre, radius; :mod:`.ball`) or None."""
 
@@ -213,11 +216,44 @@ class Segmenter:
     # ------------------------------------------------------------------ one frame
 
     def segment(self, frame, *, hand_point=None) -> SegmentResult:
-        """Segment one frame (``frame.depth_mm``, ``frame.color``); never raises."""
+        """Segment one frame (``frame.depth_mm``, ``frame.color``); never raises.
+
+        With ``SegmentConfig.arm_retry``, a frame whose arm fit fails (``no_arm``) is segmented
+        once more from the hand point the data lead to (``next_hand_point``: the mean shift of
+        ``_follow``), and that result is kept, flagged ``arm_retry``, where it finds an arm it
+        trusts (not ``no_arm`` nor ``arm_cuts_palm``); else the first result stands. A
+        given hand point that lies off the hand (a tracker's constant-velocity guess lags
+        10–20 mm when a fast arm turns round: ``flex``, frames 273–275) seeds the depth
+        segmentation at the hand's edge; its region then misses the forearm, the arm fit
+        fails, and the hand pixels become a ball around the wrong point, which takes in
+        forearm pixels and drags the tracked hand 30–55 mm onto the forearm."""
         try:
-            return self._segment(frame, hand_point)
+            result = self._segment(frame, hand_point)
+            if not (self.config.arm_retry and "no_arm" in result.flags):
+                return result
+            hp, again = np.asarray(result.hand_point, float), np.asarray(result.next_hand_point)
+            if not (np.all(np.isfinite(again)) and np.linalg.norm(again - hp) > 1.0):
+                return result
+            memory = self._memory()
+            retry = self._segment(frame, again)
+            found = not {"no_arm", "arm_cuts_palm"} & set(retry.flags)  # an arm it trusts
+            if found and retry.ok:
+                return dataclasses.replace(retry, flags=retry.flags + ("arm_retry",))
+            self._restore(memory)  # the first result stands, with the memory it left
+            return result
         except Exception as e:  # the tracking loop must go on: report, flag, continue
             return self._failed(("error",), hand_point, error=f"{type(e).__name__}: {e}")
+
+    _MEMORY = ("plane", "last_hand_point", "last_shoulder", "last_arm", "_last_dir",
+               "_shift_offset", "_init_wrist", "config")  # fmt: skip
+
+    def _memory(self) -> dict:
+        """What a segmentation changes in the segmenter (its memory between frames)."""
+        return {name: getattr(self, name) for name in self._MEMORY}
+
+    def _restore(self, memory: dict) -> None:
+        for name, value in memory.items():
+            setattr(self, name, value)
 
     def _failed(self, flags, hand_point, *, error=None, images=None, timings=None, plane=None):
         H, W = self.intrinsics.shape
