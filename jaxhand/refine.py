@@ -117,8 +117,8 @@ ball in ``reach`` (frame 140): with two starts LM from the max-sum result (cost 
 truth, costs 586 and LM from it ends at 165 (the thumb's tip still 27 mm off). From the truth,
 the three starts grade ``fast`` 51 % GOOD instead of 29 %, ``flex`` 99 % instead of 94 %.
 Then (``reopen``) each digit in turn
-is tried at a few flexion levels (``open_angles``: every flexion of the digit 0, 0.6 and
-1.2 rad, straight to half-closed) and kept so where that lowers the objective: a finger that
+is tried at a few flexion levels (``open_angles``: every flexion of the digit 0, 0.3, 0.6,
+0.9 and 1.2 rad, straight to half-closed) and kept so where that lowers the objective: a finger that
 stays folded while the real one opens, or flips backwards while the real one closes, gets no
 gradient from the robust points term (its data lie beyond the loss's scale), and both starts
 may carry it (our ``flex`` sequence: the ring finger folded while it opens, frames 249–270;
@@ -211,7 +211,7 @@ class RefineConfig:
     from_previous: bool = True
     digit_starts: bool = True
     reopen: bool = True
-    reopen_levels: tuple[float, ...] = (0.0, 0.6, 1.2)
+    reopen_levels: tuple[float, ...] = (0.0, 0.3, 0.6, 0.9, 1.2)
     reopen_occluded: float | None = 0.5
     contact_sigma_mm: float | None = 5.0
     contact_visible: float = 0.5

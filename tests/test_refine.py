@@ -436,12 +436,13 @@ def test_a_finger_folded_reopens_to_the_flexion_that_explains_it():
     start = H.forward(_fold_index(truth), SHAPE)
     kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
     errs = {}
-    for levels in ((0.0,), (0.0, 0.6, 1.2)):
+    for levels in ((0.0,), CFG.reopen_levels):  # the default levels: CFG's compilation
         cfg = dataclasses.replace(CFG, reopen=True, reopen_levels=levels)
         out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         errs[levels] = e[5:9].mean()  # the index finger's keypoints
-    assert errs[(0.0, 0.6, 1.2)] < 3.0 and errs[(0.0,)] > 15.0, errs
+    assert 0.6 in CFG.reopen_levels
+    assert errs[CFG.reopen_levels] < 3.0 and errs[(0.0,)] > 15.0, errs
 
 
 def test_a_digit_behind_an_object_is_not_reopened():
@@ -470,7 +471,7 @@ def test_a_digit_behind_an_object_is_not_reopened():
         out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         errs[occ] = e[5:9].mean()
-    assert CFG.reopen_occluded == 0.5 and CFG.reopen_levels == (0.0, 0.6, 1.2)
+    assert CFG.reopen_occluded == 0.5 and 0.6 in CFG.reopen_levels
     assert errs[0.5] > 15.0 and errs[None] < 3.0, errs
 
 
