@@ -126,7 +126,11 @@ the thumb bent back in the fist, 112–143). A digit mostly behind an object (``
 over ``reopen_occluded``: the scene shows something in front of most of its surface) is not
 tried: its pixels are the object's, so any flexion costs the data nothing and the choice would
 be arbitrary (without this rule the levels opened the fingers that hold the ball in ``reach``:
-17.9 mm instead of 7.0).
+17.9 mm instead of 7.0). The levels lie every 0.3 rad: with 0, 0.6 and 1.2 a thumb closing in
+a fist (MCP and IP at 45–48°) had no level near it and was lost for 35 frames (``flex`` draw
+0, 28–62, on the machine of 2026-12-16); over six draws each, the finer levels (with the
+host's arm retry) gave ``flex`` 131 BAD frames instead of 144, ``reach`` 107 instead of 181,
+at +13–27 % device time (README).
 Then (``reopen_thumb_distal``) the thumb's MCP and IP alone at each level, its CMC kept: in a
 fist the thumb closes at its MCP and IP (40–50° in ``flex``) while its CMC flexion stays
 small (−20° to 7°), so a level at every joint puts its metacarpal 30–60° off, and a thumb
