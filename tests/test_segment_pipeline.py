@@ -263,3 +263,4 @@ def test_a_failed_arm_fit_is_tried_again_from_where_the_data_lead(monkeypatch):
     assert "no_arm" in r1.flags and "arm_retry" not in r1.flags
     assert np.array_equal(r1.hand_mask, r0.hand_mask)
     assert np.allclose(seg.last_hand_point, off.last_hand_point) and seg.last_arm is None
+    assert seg.rng.bit_generator.state == off.rng.bit_generator.state

@@ -229,31 +229,32 @@ class Segmenter:
         forearm pixels and drags the tracked hand 30–55 mm onto the forearm."""
         try:
             result = self._segment(frame, hand_point)
-            if not (self.config.arm_retry and "no_arm" in result.flags):
-                return result
-            hp, again = np.asarray(result.hand_point, float), np.asarray(result.next_hand_point)
-            if not (np.all(np.isfinite(again)) and np.linalg.norm(again - hp) > 1.0):
-                return result
-            memory = self._memory()
-            retry = self._segment(frame, again)
-            found = not {"no_arm", "arm_cuts_palm"} & set(retry.flags)  # an arm it trusts
-            if found and retry.ok:
-                return dataclasses.replace(retry, flags=retry.flags + ("arm_retry",))
-            self._restore(memory)  # the first result stands, with the memory it left
+            if self.config.arm_retry and "no_arm" in result.flags:
+                result = self._retry_arm(frame, result)
             return result
         except Exception as e:  # the tracking loop must go on: report, flag, continue
             return self._failed(("error",), hand_point, error=f"{type(e).__name__}: {e}")
 
-    _MEMORY = ("plane", "last_hand_point", "last_shoulder", "last_arm", "_last_dir",
-               "_shift_offset", "_init_wrist", "config")  # fmt: skip
-
-    def _memory(self) -> dict:
-        """What a segmentation changes in the segmenter (its memory between frames)."""
-        return {name: getattr(self, name) for name in self._MEMORY}
-
-    def _restore(self, memory: dict) -> None:
+    def _retry_arm(self, frame, result: SegmentResult) -> SegmentResult:
+        """``result`` (a frame without an arm fit) segmented again from its
+        ``next_hand_point``, where that finds an arm it trusts; else ``result``, the segmenter
+        left exactly as the first try left it (memory and random state)."""
+        hp, again = np.asarray(result.hand_point, float), np.asarray(result.next_hand_point)
+        if not (np.all(np.isfinite(again)) and np.linalg.norm(again - hp) > 1.0):
+            return result
+        memory = {name: getattr(self, name) for name in self._MEMORY}
+        rng_state = self.rng.bit_generator.state
+        retry = self._segment(frame, again)
+        if retry.ok and not {"no_arm", "arm_cuts_palm"} & set(retry.flags):
+            return dataclasses.replace(retry, flags=retry.flags + ("arm_retry",))
         for name, value in memory.items():
             setattr(self, name, value)
+        self.rng.bit_generator.state = rng_state
+        return result
+
+    # what a segmentation changes in the segmenter (its memory between frames), but the rng
+    _MEMORY = ("plane", "last_hand_point", "last_shoulder", "last_arm", "_last_dir",
+               "_shift_offset", "_init_wrist", "config")  # fmt: skip
 
     def _failed(self, flags, hand_point, *, error=None, images=None, timings=None, plane=None):
         H, W = self.intrinsics.shape
