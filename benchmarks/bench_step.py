@@ -42,7 +42,7 @@ from jaxhand import hand as H  # noqa: E402
 from jaxhand import render as R  # noqa: E402
 from jaxhand.io import open_recording  # noqa: E402
 from jaxhand.observation import make_observation  # noqa: E402
-from jaxhand.step import StepConfig, device_step  # noqa: E402
+from jaxhand.step import StepConfig, discrete_step  # noqa: E402
 from jaxhand.synth import make_recording  # noqa: E402
 
 
@@ -73,11 +73,13 @@ def timed(fn, repeats):
 
 
 def measure_step(hcfg, inputs, limits, repeats):
-    """Compile the device step for ``hcfg`` and time it: (compile s, wall s, CPU s, XLA temp MB)."""
+    """Compile the device step's discrete half for ``hcfg`` (hypotheses to collision correction:
+    without the refinement the other half only computes angles and keypoints) and time it:
+    (compile s, wall s, CPU s, XLA temp MB)."""
     intr, shape, parts, angles, obs = inputs
     cfg = StepConfig(hypotheses=hcfg)
     t0 = time.perf_counter()
-    compiled = device_step.lower(parts, angles, obs, shape, limits, intr, cfg).compile()
+    compiled = discrete_step.lower(parts, angles, obs, shape, limits, intr, cfg).compile()
     compile_s = time.perf_counter() - t0
     mem = compiled.memory_analysis()
     temp = getattr(mem, "temp_size_in_bytes", float("nan")) / 2**20 if mem else float("nan")

@@ -98,7 +98,7 @@ mis-segmented pixel cannot drag the hand):
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
 distances use smoothed norms). The solver runs ``steps`` iterations (``throw=False``: the budget
-is fixed, so the step stays one jitted function) from the better (lower objective) of two
+is fixed and the shapes static, so the step compiles once) from the better (lower objective) of two
 starts — the max-sum result and the previous frame's refined pose — so that a max-sum choice
 that jumped to a wrong configuration does not survive when the smooth continuation explains the
 data better. Then (``digit_starts``) each digit in turn takes its angles from the other start

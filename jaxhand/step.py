@@ -1,4 +1,4 @@
-"""The device step: one frame of Algorithm 2 (+ collision correction) as one jitted function.
+"""The device step: one frame of Algorithm 2 (+ collision correction) as two jitted halves.
 
     previous part poses ─► hypotheses (§2.6.1) ─► evidence log Φ (§2.6.2–2.6.4)
         ─► compatibility tables log ψ (§2.6.5–2.6.7) ─► max-sum (eq. 2.10, §2.6.9)
@@ -25,7 +25,7 @@ from jaxhand import hand as H
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
 
-__all__ = ["StepConfig", "StepOutput", "device_step"]
+__all__ = ["StepConfig", "StepOutput", "continuous_step", "device_step", "discrete_step"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,14 +73,12 @@ class StepOutput(eqx.Module):
 
 
 def _compiler_options():
-    """XLA options of the step: on CPU, fast-math reassociation of float sums (IEEE infinities,
-    NaNs, division and functions kept), ~3× faster evidence; see evidence.CPU_COMPILER_OPTIONS."""
+    """XLA options of the discrete half: on CPU, fast-math reassociation of float sums (IEEE
+    infinities, NaNs, division and functions kept), ~3× faster evidence; see
+    evidence.CPU_COMPILER_OPTIONS."""
     return evidence.CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
 
 
-@functools.partial(
-    jax.jit, static_argnames=("intrinsics", "config"), compiler_options=_compiler_options()
-)
 def device_step(
     prev: H.PartPoses,
     prev_angles: jax.Array,
@@ -99,8 +97,32 @@ def device_step(
     tracker's motion model); the refinement's second start and temporal centre, and the pose
     kept by a frame without data, so that a wrong prediction cannot carry the hand away
     (``prev`` is the refinement's third start). Default: ``prev``. ``rest_twist``: the thumb's
-    CMC twist of the calibration (``refine.refine``; None: no thumb-twist term)."""
+    CMC twist of the calibration (``refine.refine``; None: no thumb-twist term).
+
+    Two compiled halves, the data staying on the device between them: the discrete search
+    (hypotheses to collision correction, ``discrete_step``) with the CPU's fast-math options,
+    and the rest (refinement, angles, keypoints, ``continuous_step``) without them. Compiled
+    into one function with fast math, the Levenberg–Marquardt solve of the refinement took no
+    step at all on 4–15 % of the frames of the benchmark's flex and reach runs (the wrist
+    exactly where it started; on flex frame 255 of draw 0 its cost stayed at 416.4 where the
+    same solve compiled on its own reaches 309.8), so that the hand lagged a fast movement."""
     anchor = prev if anchor is None else anchor
+    chosen, best, log_joint, log_evidence, ran, crossing_after = discrete_step(
+        prev, prev_angles, obs, shape, limits, intrinsics, config
+    )
+    found = (best, log_joint, log_evidence, ran, crossing_after)
+    return continuous_step(chosen, prev, obs, shape, limits, intrinsics, config, anchor,
+                           rest_twist, *found)  # fmt: skip
+
+
+@functools.partial(
+    jax.jit, static_argnames=("intrinsics", "config"), compiler_options=_compiler_options()
+)
+def discrete_step(prev, prev_angles, obs, shape, limits, intrinsics, config: StepConfig):
+    """The discrete half of :func:`device_step`: hypotheses around ``prev``, evidence,
+    compatibility, max-sum and collision correction. Returns the chosen part poses, the chosen
+    indices (``previous_index`` everywhere for a frame without data), log_joint, log_evidence,
+    collision_ran and crossing_after (as in ``StepOutput``)."""
     hyp = hypotheses.generate(prev, config.hypotheses)
     log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence, prev)
     tables = compat.edge_tables(hyp, shape, limits, prev_angles, config.compat)
@@ -114,6 +136,32 @@ def device_step(
         crossing_after = collision.crossings(hyp.part_poses(best), shape, config.collision)
     no_data = ~obs.ok
     chosen = hyp.part_poses(best)
+    best = jnp.where(no_data, config.hypotheses.previous_index, best)
+    k = jnp.arange(H.N_PARTS)
+    log_joint = belief.log_joint(best, log_phi, tables)
+    return chosen, best, log_joint, log_phi[k, best], ran & ~no_data, crossing_after
+
+
+@functools.partial(jax.jit, static_argnames=("intrinsics", "config"))
+def continuous_step(
+    chosen,
+    prev,
+    obs,
+    shape,
+    limits,
+    intrinsics,
+    config: StepConfig,
+    anchor,
+    rest_twist,
+    best,
+    log_joint,
+    log_evidence,
+    collision_ran,
+    crossing_after,
+):
+    """The continuous half of :func:`device_step` (default XLA options): the refinement of
+    ``chosen`` (when configured), the pose kept for a frame without data, angles, keypoints."""
+    no_data = ~obs.ok
     nan = jnp.asarray(jnp.nan, jnp.float32)
     refined, cost_before, cost = jnp.asarray(False), nan, nan
     if config.refinement:
@@ -123,18 +171,16 @@ def device_step(
         cost_before = jnp.where(ref.ran, ref.cost_before, nan)
         cost = jnp.where(ref.ran, ref.cost, nan)
     parts = jax.tree.map(lambda new, old: jnp.where(no_data, old, new), chosen, anchor)
-    best = jnp.where(no_data, config.hypotheses.previous_index, best)
     angles, valid = H.joint_angles(parts, shape)
-    k = jnp.arange(H.N_PARTS)
     return StepOutput(
         parts=parts,
         angles=angles,
         valid=valid,
         keypoints=H.keypoints(parts, shape),
         best=best,
-        log_joint=belief.log_joint(best, log_phi, tables),
-        log_evidence=log_phi[k, best],
-        collision_ran=ran & ~no_data,
+        log_joint=log_joint,
+        log_evidence=log_evidence,
+        collision_ran=collision_ran,
         crossing_after=crossing_after,
         no_data=no_data,
         refined=refined,

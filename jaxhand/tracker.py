@@ -2,7 +2,7 @@
 
     frame ─► host segmentation (OpenCV, §2.2–2.3) ─► HandObservation
           (+ the ball the hand holds: ``segment.ball.BallMemory``, from the last pose)
-          ─► device step (JAX, §2.4–2.7, one jitted function) ─► part poses, angles
+          ─► device step (JAX, §2.4–2.7, two jitted halves) ─► part poses, angles
           ─► quality on the host (outlier share of Fig. 3.1, residual) ─► FrameResult
 
 ``Tracker.track(recording)`` yields one :class:`FrameResult` per frame; ``Tracker.step(state,

@@ -8,9 +8,11 @@ import jax.monitoring
 import numpy as np
 import pytest
 
+from jaxhand import refine
 from jaxhand import tracker as tracker_module
 from jaxhand.io import open_recording
 from jaxhand.run import track_recording
+from jaxhand.step import discrete_step
 from jaxhand.synth import make_recording
 from jaxhand.tracker import HandState, Tracker, TrackerConfig
 
@@ -195,6 +197,37 @@ def test_refinement_runs_is_recorded_and_stays_within_its_stated_error(recording
     gt = recording.groundtruth_keypoints()
     err = np.linalg.norm(kp - gt[: len(kp)], axis=-1).mean(axis=-1)
     assert err.mean() < REFINED_ERROR_MM, err
+
+
+def test_the_steps_refinement_is_the_refinement_compiled_on_its_own(tmp_path, monkeypatch):
+    """``device_step``'s refinement reaches what ``refine.refine`` jitted on its own reaches
+    from the same max-sum choice. Compiled into one function with the discrete search and the
+    CPU's fast-math options, its Levenberg–Marquardt solve took fewer steps or none (frames 0,
+    1 and 3 of this fast sweep: cost 299.3, 439.1, 484.4 where the solve alone reaches 292.3,
+    437.8, 458.0; on 4–15 % of the benchmark's flex and reach frames the wrist stayed exactly
+    where it started), so the step compiles its two halves apart."""
+    path = tmp_path / "fast"
+    make_recording("fast", path, first=4, seed=1)
+    rec = open_recording(path)
+    alone = jax.jit(refine.refine, static_argnames=("intr", "cfg"))
+    costs = []
+    real_step = tracker_module.device_step
+
+    def device_step(prev, prev_angles, obs, shape, limits, intr, config, anchor, rest_twist):
+        out = real_step(prev, prev_angles, obs, shape, limits, intr, config, anchor, rest_twist)
+        chosen = discrete_step(prev, prev_angles, obs, shape, limits, intr, config)[0]
+        ref = alone(chosen, anchor, obs, shape, limits, intr, config.refine, prev, rest_twist)
+        costs.append((float(out.refine_cost), float(ref.cost), float(ref.cost_before)))
+        return out
+
+    monkeypatch.setattr(tracker_module, "device_step", device_step)
+    tracker = Tracker(dataclasses.replace(REFINED, prediction=1.0))  # REFINED's compilation
+    state = tracker.prepare(rec)
+    for i in range(len(rec)):
+        state, _ = tracker.step(state, rec[i], position=i)
+    step_cost, alone_cost, before = np.asarray(costs).T
+    assert np.all(alone_cost < before)  # the solve made progress on every frame
+    np.testing.assert_allclose(step_cost, alone_cost, rtol=1e-3)
 
 
 @pytest.fixture(scope="module")
