@@ -130,7 +130,7 @@ be arbitrary (without this rule the levels opened the fingers that hold the ball
 a fist (MCP and IP at 45–48°) had no level near it and was lost for 35 frames (``flex`` draw
 0, 28–62, on the machine of 2026-12-16); over six draws each, the finer levels (with the
 host's arm retry) gave ``flex`` 131 BAD frames instead of 144, ``reach`` 107 instead of 181,
-at +13–27 % device time (README).
+at +13–27 % device time (docs/results_history.md; measured before the step was split).
 Then (``reopen_thumb_distal``) the thumb's MCP and IP alone at each level, its CMC kept: in a
 fist the thumb closes at its MCP and IP (40–50° in ``flex``) while its CMC flexion stays
 small (−20° to 7°), so a level at every joint puts its metacarpal 30–60° off, and a thumb

@@ -25,7 +25,14 @@ from jaxhand import hand as H
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
 
-__all__ = ["StepConfig", "StepOutput", "continuous_step", "device_step", "discrete_step"]
+__all__ = [
+    "Discrete",
+    "StepConfig",
+    "StepOutput",
+    "continuous_step",
+    "device_step",
+    "discrete_step",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,12 +114,20 @@ def device_step(
     exactly where it started; on flex frame 255 of draw 0 its cost stayed at 416.4 where the
     same solve compiled on its own reaches 309.8), so that the hand lagged a fast movement."""
     anchor = prev if anchor is None else anchor
-    chosen, best, log_joint, log_evidence, ran, crossing_after = discrete_step(
-        prev, prev_angles, obs, shape, limits, intrinsics, config
-    )
-    found = (best, log_joint, log_evidence, ran, crossing_after)
-    return continuous_step(chosen, prev, obs, shape, limits, intrinsics, config, anchor,
-                           rest_twist, *found)  # fmt: skip
+    found = discrete_step(prev, prev_angles, obs, shape, limits, intrinsics, config)
+    return continuous_step(found, prev, obs, shape, limits, intrinsics, config, anchor, rest_twist)
+
+
+class Discrete(eqx.Module):
+    """What the discrete half finds (see ``StepOutput`` for the fields but ``chosen``, the
+    max-sum configuration's part poses after collision correction)."""
+
+    chosen: H.PartPoses
+    best: jax.Array
+    log_joint: jax.Array
+    log_evidence: jax.Array
+    collision_ran: jax.Array
+    crossing_after: jax.Array
 
 
 @functools.partial(
@@ -120,9 +135,8 @@ def device_step(
 )
 def discrete_step(prev, prev_angles, obs, shape, limits, intrinsics, config: StepConfig):
     """The discrete half of :func:`device_step`: hypotheses around ``prev``, evidence,
-    compatibility, max-sum and collision correction. Returns the chosen part poses, the chosen
-    indices (``previous_index`` everywhere for a frame without data), log_joint, log_evidence,
-    collision_ran and crossing_after (as in ``StepOutput``)."""
+    compatibility, max-sum and collision correction (``best`` is ``previous_index`` everywhere
+    for a frame without data)."""
     hyp = hypotheses.generate(prev, config.hypotheses)
     log_phi = evidence.log_evidence(hyp, obs, shape, intrinsics, config.evidence, prev)
     tables = compat.edge_tables(hyp, shape, limits, prev_angles, config.compat)
@@ -139,29 +153,17 @@ def discrete_step(prev, prev_angles, obs, shape, limits, intrinsics, config: Ste
     best = jnp.where(no_data, config.hypotheses.previous_index, best)
     k = jnp.arange(H.N_PARTS)
     log_joint = belief.log_joint(best, log_phi, tables)
-    return chosen, best, log_joint, log_phi[k, best], ran & ~no_data, crossing_after
+    return Discrete(chosen, best, log_joint, log_phi[k, best], ran & ~no_data, crossing_after)
 
 
 @functools.partial(jax.jit, static_argnames=("intrinsics", "config"))
 def continuous_step(
-    chosen,
-    prev,
-    obs,
-    shape,
-    limits,
-    intrinsics,
-    config: StepConfig,
-    anchor,
-    rest_twist,
-    best,
-    log_joint,
-    log_evidence,
-    collision_ran,
-    crossing_after,
-):
+    found: Discrete, prev, obs, shape, limits, intrinsics, config: StepConfig, anchor, rest_twist
+) -> StepOutput:
     """The continuous half of :func:`device_step` (default XLA options): the refinement of
-    ``chosen`` (when configured), the pose kept for a frame without data, angles, keypoints."""
-    no_data = ~obs.ok
+    ``found.chosen`` (when configured), the pose kept for a frame without data, angles,
+    keypoints."""
+    chosen, no_data = found.chosen, ~obs.ok
     nan = jnp.asarray(jnp.nan, jnp.float32)
     refined, cost_before, cost = jnp.asarray(False), nan, nan
     if config.refinement:
@@ -177,11 +179,11 @@ def continuous_step(
         angles=angles,
         valid=valid,
         keypoints=H.keypoints(parts, shape),
-        best=best,
-        log_joint=log_joint,
-        log_evidence=log_evidence,
-        collision_ran=collision_ran,
-        crossing_after=crossing_after,
+        best=found.best,
+        log_joint=found.log_joint,
+        log_evidence=found.log_evidence,
+        collision_ran=found.collision_ran,
+        crossing_after=found.crossing_after,
         no_data=no_data,
         refined=refined,
         refine_cost_before=cost_before,

@@ -215,7 +215,7 @@ def test_the_steps_refinement_is_the_refinement_compiled_on_its_own(tmp_path, mo
 
     def device_step(prev, prev_angles, obs, shape, limits, intr, config, anchor, rest_twist):
         out = real_step(prev, prev_angles, obs, shape, limits, intr, config, anchor, rest_twist)
-        chosen = discrete_step(prev, prev_angles, obs, shape, limits, intr, config)[0]
+        chosen = discrete_step(prev, prev_angles, obs, shape, limits, intr, config).chosen
         ref = alone(chosen, anchor, obs, shape, limits, intr, config.refine, prev, rest_twist)
         costs.append((float(out.refine_cost), float(ref.cost), float(ref.cost_before)))
         return out
