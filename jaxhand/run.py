@@ -121,9 +121,10 @@ def track_recording(
             palm_velocity(palm[i], palm[i - 1], bool(no_data[i - 1])) for i in range(1, start + 1)
         ]
         previous = state.parts  # the pose each frame was tracked from
-        for position in range(start):  # the hand point each frame had (tracker.step)
-            hand_point = palm[position] + np.float32(config.prediction) * velocity[position]
-            tracker.replay_segmentation(rec[position], hand_point, previous)
+        for position in range(start):  # the hand point and start pose each frame had (step)
+            move = np.float32(config.prediction) * velocity[position]
+            start_pose = H.PartPoses(np.asarray(previous.centre) + move, previous.rotation)
+            tracker.replay_segmentation(rec[position], palm[position] + move, start_pose)
             previous = H.PartPoses(np.asarray(centres[position]), np.asarray(rotations[position]))
         centre, rotation = writer.last_parts()
         state = HandState.from_parts(H.PartPoses(centre, rotation), tracker.shape,

@@ -1,7 +1,7 @@
 """The tracker: Algorithm 3 end to end on a recording, as researchers use it.
 
     frame ─► host segmentation (OpenCV, §2.2–2.3) ─► HandObservation
-          (+ the ball the hand holds: ``segment.ball.BallMemory``, from the last pose)
+          (+ the ball the hand holds: ``segment.ball.BallMemory``, from the predicted pose)
           ─► device step (JAX, §2.4–2.7, two jitted halves) ─► part poses, angles
           ─► quality on the host (outlier share of Fig. 3.1, residual) ─► FrameResult
 
@@ -282,8 +282,8 @@ class Tracker:
     def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None):
         """Run only the host segmentation of an already tracked frame, to bring the segmenter's
         memory (table plane, arm) and the ball's to where an uninterrupted run has them (used by
-        resume); ``previous`` the part poses the frame was tracked from (the ball's memory
-        needs them)."""
+        resume); ``previous`` the part poses the frame's step started from (the previous pose
+        moved by the prediction: the ball's memory needs them)."""
         seg = self._segment(frame, hand_point)
         if previous is not None:
             self._held_ball(seg, previous)
@@ -307,7 +307,8 @@ class Tracker:
 
         Like the segmenter's memory (table plane, arm), the tracker's ``ball``
         (``BallMemory``) carries over from frame to frame: where the reaching task's ball is,
-        and whether the last pose holds it (quality column ``ball_held``).
+        and whether the hand holds it (quality column ``ball_held``): the ball moves with the
+        pose the step starts from (the previous pose moved by the prediction).
         """
         if self.segmenter is None:
             raise RuntimeError("call Tracker.prepare(recording) (or track) before step")
@@ -316,7 +317,7 @@ class Tracker:
             self.rest_twist = float(state.angles[0, 2])
         prev = state.predicted(self.config.prediction)
         seg = self._segment(frame, prev.centre[0])
-        obs = self._held_ball(seg, state.parts)
+        obs = self._held_ball(seg, prev)  # the held ball rides with the pose the step starts from
         t1 = time.perf_counter()
         dev = device_step(prev, state.angles, obs, self.shape, self.limits,
                           self.intrinsics, self.config.step, state.parts,

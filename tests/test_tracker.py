@@ -12,6 +12,7 @@ from jaxhand import refine
 from jaxhand import tracker as tracker_module
 from jaxhand.io import open_recording
 from jaxhand.run import track_recording
+from jaxhand.segment.ball import BallMemory
 from jaxhand.step import discrete_step
 from jaxhand.synth import make_recording
 from jaxhand.tracker import HandState, Tracker, TrackerConfig
@@ -126,7 +127,8 @@ PREDICTED = dataclasses.replace(CONFIG, prediction=1.0)  # host-side: the same c
 
 def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
     """With ``prediction`` the hypotheses and the hand point are centred on the previous pose
-    moved by the last palm displacement; the new velocity is the palm's observed displacement
+    moved by the last palm displacement, and a held ball rides with that moved pose (its
+    memory is given it: ``BallMemory.update``); the new velocity is the palm's observed displacement
     (from the unmoved previous pose), and a frame without data zeroes it."""
     seen = {}
     real_step, real_segment = tracker_module.device_step, Tracker._segment
@@ -139,8 +141,15 @@ def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
         seen["hand_point"] = np.asarray(hand_point)
         return real_segment(self, frame, hand_point)
 
+    real_update = BallMemory.update
+
+    def update(self, ball, palm_centre, palm_rotation, keypoints):
+        seen["ball_palm"], seen["ball_tips"] = np.asarray(palm_centre), np.asarray(keypoints)
+        return real_update(self, ball, palm_centre, palm_rotation, keypoints)
+
     monkeypatch.setattr(tracker_module, "device_step", device_step)
     monkeypatch.setattr(Tracker, "_segment", segment)
+    monkeypatch.setattr(BallMemory, "update", update)
     tracker = Tracker(PREDICTED)
     start = tracker.prepare(recording)
     v = np.array([6.0, -4.0, 3.0], np.float32)
@@ -149,6 +158,9 @@ def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
     c0 = np.asarray(start.parts.centre)
     np.testing.assert_allclose(seen["prev"], c0 + v, atol=1e-4)
     np.testing.assert_allclose(seen["hand_point"], c0[0] + v, atol=1e-4)
+    np.testing.assert_allclose(seen["ball_palm"], c0[0] + v, atol=1e-4)
+    kp0 = np.asarray(tracker_module._keypoints(start.parts, tracker.shape))
+    np.testing.assert_allclose(seen["ball_tips"], kp0 + v, atol=1e-3)
     np.testing.assert_allclose(np.asarray(new.velocity), res.centre[0] - c0[0], atol=1e-4)
     zero = dataclasses.replace(recording[1], depth_mm=np.zeros_like(recording[1].depth_mm))
     after, res = tracker.step(new, zero, position=1)

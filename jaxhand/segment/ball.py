@@ -15,8 +15,14 @@ it while it is hidden, and tells the device step where it is while the hand hold
   pixels, a radius in range, a small residual, its centre behind the surface seen).
 * :class:`BallMemory` — across frames: a ball seen is where the data put it; a ball not seen
   stays where it was, unless the hand holds it — at least ``grasp_tips`` fingertips of the
-  last tracked pose within ``grasp_mm`` of its surface — and then it moves with the palm
-  (its position in the palm frame fixed when the hand took it).
+  hand's pose within ``grasp_mm`` of its surface — and then it moves with the palm (its
+  position in the palm frame fixed when the hand took it). The tracker gives it the pose its
+  step starts from: the last tracked pose moved by the motion model. (Given the last tracked
+  pose itself, the ball lagged the hand by a frame: in our ``reach`` it sank with the closing
+  hand into the table and trailed the lifting one, 6 and 7 mm from the truth on average over
+  the frames the hand held it, 20 and 22 mm at worst, in the two subjects; with the
+  prediction 2.7 and 2.7 mm, worst 14 and 6 — the ball's memory replayed over one tracked run
+  each.)
 
 All host NumPy/OpenCV, deterministic (no random sampling).
 """
@@ -130,8 +136,8 @@ class BallMemory:
     local: np.ndarray | None = None
 
     def update(self, seen, palm_centre, palm_rotation, keypoints) -> np.ndarray | None:
-        """This frame's ball from its detection ``seen`` ((4,) or None) and the last tracked
-        pose (palm centre (3,), rotation (3, 3), keypoints (21, 3)): the ball the device step
+        """This frame's ball from its detection ``seen`` ((4,) or None) and the hand's pose
+        (palm centre (3,), rotation (3, 3), keypoints (21, 3)): the ball the device step
         is given — only while the hand holds it — or None. (Given only while it is also
         hidden, a thumb still hidden when the ball reappears loses its hold: measured worse.)"""
         centre = np.asarray(palm_centre, np.float64)
