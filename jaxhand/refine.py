@@ -70,9 +70,21 @@ mis-segmented pixel cannot drag the hand):
   showed little of (``visible_share`` under ``contact_visible``: hidden by the hand itself or by
   the ball) and whose tip lay within ``contact_reach_mm`` of its surface lies on the ball's
   surface (its distance to it, scale ``contact_sigma_mm``), and a
-  hidden thumb's tip at the surface point opposite the index and middle fingertips that touch
-  the ball (a grasp's opposition: the thumb closes round the ball from the other side;
-  ``_opposed``). The term reaches the digits' angles only (the wrist and palm enter it through
+  hidden thumb's tip at the surface point where it balances the grasp's other contacts: the
+  index and middle fingertips that touch the ball and the palm the ball is held against
+  (``contact_palm``; a grasp's opposition: the thumb closes round the ball from the other
+  side; ``_opposed``). Opposite the two fingertips alone, as the rule first was, that point
+  lies 25–32 mm from the true thumb tip in our ``reach`` (six synthetic subjects, frame 120,
+  from the true fingertips and ball); with the palm 12–20 mm (the thumb wraps the ball's far
+  side from the palm). Tracked (with the ball's memory moved by the prediction,
+  ``segment.ball``), ``reach`` draw 0: 22 BAD frames without the palm, 18 of them the thumb
+  graded on the wrong finger, and 4 with it, none on the wrong finger; draws 0–5 with it 4, 3,
+  3, 4, 5, 5 (92–97 % GOOD), where the fingertips alone gave 15, 5, 3, 7, 3, 3 with the
+  lagging ball; a second subject's draw 0, 52 without the palm and 47 with it (its thumb's
+  abduction held 17° short of the truth: it hides while still opening). A precision grasp,
+  the ball between the fingertips and off the palm, is not among our recordings:
+  ``contact_palm=False`` is the rule for it.
+  The term reaches the digits' angles only (the wrist and palm enter it through
   ``stop_gradient``): the ball places a hidden digit on the hand, and must not drag the hand,
   whose place the data know better than a remembered ball's. (The starts below are compared with
   the term: a flexion level can then carry a hidden digit to the ball. Comparing them without it
@@ -188,7 +200,9 @@ class RefineConfig:
     without it); ``contact_sigma_mm`` the scale of the contact term (module doc; None: off),
     ``contact_visible`` the ``visible_share`` under which a digit counts as hidden,
     ``contact_touch_mm`` how close to the ball's surface a fingertip touches it,
-    ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there;
+    ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there,
+    ``contact_palm`` whether the palm is among the contacts a hidden thumb opposes
+    (``_opposed``: a ball held against the palm, as in our ``reach``);
     ``temporal_angle_robust`` the angles' temporal bound c (module doc, **temporal**; None:
     unbounded, quadratic);
     ``held_posture_sigma`` the temporal scale of a held digit's abduction and twist (module
@@ -221,6 +235,7 @@ class RefineConfig:
     contact_visible: float = 0.5
     contact_touch_mm: float = 15.0
     contact_reach_mm: float = 30.0
+    contact_palm: bool = True
     dip_ratio: float | None = 2.0 / 3.0
     dip_sigma: float = float(np.deg2rad(10.0))
     from_predicted: bool = True
@@ -565,24 +580,28 @@ def _surface_gap(tips, ball):
     return jnp.abs(jnp.linalg.norm(tips - ball[:3], axis=-1) - ball[3])
 
 
-def _opposed(tips, ball, cfg):
-    """(3,) the point of the ball's surface opposite, seen from its centre, the index and
-    middle fingertips that touch it (within ``contact_touch_mm`` of its surface) — the thumb's
-    partners in a precision grasp (the "virtual finger" of Arbib, Iberall & Lyons 1985) —, or
-    the ring and little fingertips that do when neither of those does; NaN when none touches.
-    (Opposite the mean of every touching fingertip the point lay 28 and 33 mm from the true
-    thumb tip in our two ``reach`` subjects, frames 96–137, median; opposite index and middle
-    13 and 16 mm, with the true fingertips.)"""
+def _opposed(tips, ball, cfg, palm_normal=None):
+    """(3,) the point of the ball's surface where a hidden thumb's tip balances the grasp's other
+    contacts: opposite, seen from the ball's centre, the sum of their directions — the index
+    and middle fingertips that touch the ball (within ``contact_touch_mm`` of its surface), the
+    thumb's partners in a precision grasp (the "virtual finger" of Arbib, Iberall & Lyons 1985),
+    or the ring and little fingertips that do when neither of those does — and, with
+    ``contact_palm`` and ``palm_normal`` (the palm's dorsal normal, (3,)), the palm the ball
+    is pressed against; NaN when no fingertip touches. (Frictionless contacts are in balance
+    when their unit normals sum to zero.)"""
     c, r = ball[:3], ball[3]
     fingers = tips[1:]
     touch = (_surface_gap(fingers, ball) < cfg.contact_touch_mm) & jnp.all(jnp.isfinite(ball))
     lead = touch & jnp.array([True, True, False, False])
     use = jnp.where(jnp.any(lead), lead, touch)
-    mean = jnp.sum(jnp.where(use[:, None], fingers, 0.0), axis=0) / jnp.maximum(jnp.sum(use), 1)
-    away = c - mean
-    norm = jnp.linalg.norm(away)
+    d = fingers - c
+    n = d / jnp.sqrt(jnp.sum(d * d, axis=-1, keepdims=True) + _TINY)
+    toward = jnp.sum(jnp.where(use[:, None], n, 0.0), axis=0)
+    if cfg.contact_palm and palm_normal is not None:
+        toward = toward + palm_normal
+    norm = jnp.linalg.norm(toward)
     ok = jnp.any(use) & (norm > 1e-3)
-    return jnp.where(ok, c + r * away / jnp.where(ok, norm, 1.0), jnp.nan)
+    return jnp.where(ok, c - r * toward / jnp.where(ok, norm, 1.0), jnp.nan)
 
 
 def _params_from(pose: H.KinematicPose, base_rotation):
@@ -619,7 +638,7 @@ def refine(
         margin = 1e9 if cfg.occluder_margin_mm is None else cfg.occluder_margin_mm
         hidden = visible_share(here, shape, data, intr, margin) < cfg.contact_visible
         tips = H.keypoints(here, shape)[H.TIP_KEYPOINTS, :]
-        opposed = _opposed(tips, obs.ball, cfg)
+        opposed = _opposed(tips, obs.ball, cfg, here.rotation[0][:, 2])
         # near the ball, or (the thumb) opposite fingers that touch it: a hidden digit far
         # from the ball is not pulled onto it
         near = _surface_gap(tips, obs.ball) < cfg.contact_reach_mm

@@ -475,22 +475,32 @@ def test_a_digit_behind_an_object_is_not_reopened():
     assert errs[0.5] > 15.0 and errs[None] < 3.0, errs
 
 
-def test_opposed_point_lies_across_the_ball_from_the_touching_fingers():
-    """NumPy: the surface point of the ball opposite the mean of the index and middle
-    fingertips within ``contact_touch_mm`` of its surface (of the ring and little ones when
-    neither of those touches); NaN when no fingertip touches or no ball is held."""
+def test_opposed_point_balances_the_touching_fingers_and_the_palm():
+    """NumPy: the surface point of the ball opposite, from its centre, the sum of the unit
+    directions of the index and middle fingertips within ``contact_touch_mm`` of its surface
+    (of the ring and little ones when neither of those touches) and, with ``contact_palm``, of
+    the palm's dorsal normal — frictionless contacts in balance; NaN when no fingertip touches
+    or no ball is held."""
     rng = np.random.default_rng(3)
     c, r = np.array([10.0, -5.0, 1200.0]), 20.0
     tips = c + rng.normal(0, 80.0, (5, 3))  # far from the ball
     touching = c + r * np.array([[1.0, 0.0, 0.0], [0.8, 0.6, 0.0]]) + [[5.0, 0, 0], [0, -8.0, 0]]
+    palm = np.array([0.0, 0.6, 0.8])  # the palm's dorsal normal
     ball = jnp.asarray([*c, r], jnp.float32)
+    no_palm = dataclasses.replace(CFG, contact_palm=False)
+    unit = lambda v: v / np.linalg.norm(v, axis=-1, keepdims=True)  # noqa: E731
+    assert CFG.contact_palm
     for touch, lead in (([1, 3], [0]), ([3, 4], [0, 1]), ([1, 2], [0, 1])):
         t = tips.copy()
         t[touch] = touching  # tips 1, 2 index and middle; 3, 4 ring and little
-        got = np.asarray(RF._opposed(jnp.asarray(t, jnp.float32), ball, CFG))
-        u = c - touching[lead].mean(0)
-        np.testing.assert_allclose(got, c + r * u / np.linalg.norm(u), atol=1e-3)
-    assert np.isnan(np.asarray(RF._opposed(jnp.asarray(c + 300.0 + tips * 0), ball, CFG))).all()
+        for cfg, extra in ((CFG, palm), (no_palm, 0.0)):
+            got = np.asarray(RF._opposed(jnp.asarray(t, jnp.float32), ball, cfg,
+                                         jnp.asarray(palm, jnp.float32)))  # fmt: skip
+            toward = unit(touching[lead] - c).sum(0) + extra
+            np.testing.assert_allclose(got, c - r * unit(toward), atol=1e-3)
+            assert abs(np.linalg.norm(got - c) - r) < 1e-3
+    far = jnp.asarray(c + 300.0 + tips * 0, jnp.float32)
+    assert np.isnan(np.asarray(RF._opposed(far, ball, CFG, jnp.asarray(palm)))).all()
     none = jnp.full(4, jnp.nan)
     assert np.isnan(np.asarray(RF._opposed(jnp.asarray(tips, jnp.float32), none, CFG))).all()
 
