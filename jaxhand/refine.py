@@ -586,8 +586,9 @@ def _opposed(tips, ball, cfg, palm_normal=None):
     and middle fingertips that touch the ball (within ``contact_touch_mm`` of its surface), the
     thumb's partners in a precision grasp (the "virtual finger" of Arbib, Iberall & Lyons 1985),
     or the ring and little fingertips that do when neither of those does — and, with
-    ``contact_palm`` and ``palm_normal`` (the palm's dorsal normal, (3,)), the palm the ball
-    is pressed against; NaN when no fingertip touches. (Frictionless contacts are in balance
+    ``contact_palm`` and ``palm_normal`` (the palm's dorsal normal, (3,): the direction from
+    a ball on the palmar side towards the palm), the palm the ball is pressed against; NaN
+    when no fingertip touches. (Frictionless contacts are in balance
     when their unit normals sum to zero.)"""
     c, r = ball[:3], ball[3]
     fingers = tips[1:]
