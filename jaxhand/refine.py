@@ -104,8 +104,19 @@ mis-segmented pixel cannot drag the hand):
   34–44 mm); with it they stay within 46–69° and −89° to −70° (median 7–8 mm, worst 22–27).
   ``reach`` over three draws: 4.6 / 4.4 / 5.0 mm, 88 / 85 / 82 % GOOD, 1 / 4 / 8 % BAD, for
   5.5 / 5.6 / 6.0, 66 / 64 / 47 %, 7 / 14 / 32 % without (``benchmarks/accuracy.py``; both
-  with the angles' temporal scale 25°, unbounded, as it then was). A digit not held (no ball,
-  or seen) keeps ``temporal_angle_sigma``: the other recordings' runs were bit-identical.
+  with the angles' temporal scale 25°, unbounded, as it then was).
+  With ``hidden_posture`` a digit only hidden (``visible_share`` under ``contact_visible``),
+  ball or none, keeps its abduction and twist so too: nothing in the data shows them, and
+  the pixels round a digit that has just vanished pushed it anywhere. In a second subject's
+  ``reach`` the thumb, hiding at frame 91 on its way to the ball, swung from CMC abduction 53°
+  to 36° in two frames (the truth 54° to 53°; the Levenberg–Marquardt solve itself: the
+  flexion levels and the digit starts off, 42° and 35°), and the contact then held it there:
+  47 BAD frames; with the rule 22. ``reach`` draws 0–2: 4, 2, 1 BAD frames for 4, 3, 3;
+  ``flex`` draws 0–2 3, 6, 4 for 3, 11, 4 (the fists); ``abduction`` and ``cross`` bit-identical (no
+  digit hides). Its price: a digit partly seen, under the threshold, cannot correct its
+  abduction from what shows (``tests/test_refine.py``: a thumb three-quarters covered, its
+  abduction 0.25 rad off, stays so, its tip 35 mm off; without the rule 0.3 mm). A digit
+  neither held nor hidden keeps ``temporal_angle_sigma``.
 
 Gradients are jax's (forward mode: 27 parameters, ~1000 residuals); every kernel is finite at
 misses, grazing rays and empty data (the render kernels guard their divisions and roots, the
@@ -202,7 +213,9 @@ class RefineConfig:
     ``contact_touch_mm`` how close to the ball's surface a fingertip touches it,
     ``contact_reach_mm`` how close a hidden digit's tip must lie for the term to hold it there,
     ``contact_palm`` whether the palm is among the contacts a hidden thumb opposes
-    (``_opposed``: a ball held against the palm, as in our ``reach``);
+    (``_opposed``: a ball held against the palm, as in our ``reach``), ``hidden_posture``
+    whether a hidden digit keeps its abduction and twist without a ball (module doc, **held
+    posture**; needs ``contact_sigma_mm``);
     ``temporal_angle_robust`` the angles' temporal bound c (module doc, **temporal**; None:
     unbounded, quadratic);
     ``held_posture_sigma`` the temporal scale of a held digit's abduction and twist (module
@@ -236,6 +249,7 @@ class RefineConfig:
     contact_touch_mm: float = 15.0
     contact_reach_mm: float = 30.0
     contact_palm: bool = True
+    hidden_posture: bool = True
     dip_ratio: float | None = 2.0 / 3.0
     dip_sigma: float = float(np.deg2rad(10.0))
     from_predicted: bool = True
@@ -410,14 +424,17 @@ class _Prior(eqx.Module):
     contact: jax.Array  # (5,) bool: the digits whose tip must touch the held ball
     opposed: jax.Array  # (3,) where a hidden thumb's tip opposes the fingers (NaN: nowhere)
     twist: jax.Array  # () the calibration's thumb CMC twist (NaN: none)
+    held: jax.Array  # (5,) bool: the digits that keep their abduction and twist
 
     @classmethod
-    def of(cls, pose: H.KinematicPose, contact=None, opposed=None, twist=None) -> _Prior:
+    def of(cls, pose: H.KinematicPose, contact=None, opposed=None, twist=None,
+           held=None) -> _Prior:  # fmt: skip
         contact = jnp.zeros(5, bool) if contact is None else contact
         opposed = jnp.full(3, jnp.nan) if opposed is None else opposed
         twist = jnp.asarray(jnp.nan if twist is None else twist, jnp.float32)
+        held = contact if held is None else held
         return cls(pose.wrist, pose.palm_rotation, H.free_angles(pose.angles), contact, opposed,
-                   twist)  # fmt: skip
+                   twist, held)  # fmt: skip
 
 
 def _front_surface(parts: H.PartPoses, shape: H.HandShape, data: _Data, intr: Intrinsics, step):
@@ -520,7 +537,7 @@ def residuals(params, base_rotation, data: _Data, prior: _Prior, shape, limits, 
     # bounded: a small step costs (Δ/σ)², leaving a wrong pose at most c² (module doc)
     r_free = r_ang if cfg.temporal_angle_robust is None else _rho(r_ang, cfg.temporal_angle_robust)
     if cfg.held_posture_sigma is not None and cfg.contact_sigma_mm is not None:
-        held = prior.contact[_DIGIT_OF_FREE] & _NON_FLEXION
+        held = prior.held[_DIGIT_OF_FREE] & _NON_FLEXION
         r_free = jnp.where(held, r_ang * cfg.temporal_angle_sigma / cfg.held_posture_sigma, r_free)
     r = [r_pts, r_depth, r_sil, r_lim, r_wrist, r_rot, r_free]
     if cfg.thumb_twist_sigma is not None:  # the thumb's CMC twist stays the calibration's
@@ -645,7 +662,10 @@ def refine(
         near = _surface_gap(tips, obs.ball) < cfg.contact_reach_mm
         near = near.at[0].set(near[0] | jnp.all(jnp.isfinite(opposed)))
         contact = hidden & near & jnp.all(jnp.isfinite(obs.ball))
-    prior = _Prior.of(prev_pose, contact, opposed, rest_twist)
+    held = None
+    if cfg.contact_sigma_mm is not None and cfg.hidden_posture:
+        held = contact | hidden
+    prior = _Prior.of(prev_pose, contact, opposed, rest_twist, held)
     base = pose0.palm_rotation
     args = (data, prior)
 

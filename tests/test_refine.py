@@ -340,6 +340,41 @@ def test_a_digit_hidden_behind_an_object_stays_where_it_was():
         assert err["rule"] < 1.0 and err["blind"] > 8.0, (seed, err)
 
 
+def test_a_hidden_digit_keeps_its_abduction_and_a_seen_one_does_not():
+    """``hidden_posture``: a digit the previous pose showed little of keeps its abduction and
+    twist (the held posture) though no ball is held. An object covers the thumb's metacarpal
+    and proximal parts, so a quarter of the thumb shows (its distal part), and the previous
+    pose has its CMC abduction 0.25 rad off the truth. With the rule it stays off, and the
+    thumb's tip with it (the rule's price for a digit partly seen); without, the tip's data
+    bring the abduction back."""
+    truth = _pose(20, spread=0.15)
+    free = np.asarray(H.free_angles(truth.angles))
+    off_free = free.copy()
+    off_free[1] += 0.25  # the thumb's CMC abduction
+    prev = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(jnp.asarray(off_free))),
+                     SHAPE)  # fmt: skip
+    pd, parts = _render_parts(truth)
+    d = pd.min(0)
+    cover = cv2.dilate(np.isfinite(pd[1:3]).any(0).astype(np.uint8), np.ones((7, 7))) > 0
+    hand = np.isfinite(d) & ~cover
+    depth = np.where(hand, d, 0.0)
+    depth[cover] = float(np.asarray(parts.centre[1:3, 2]).min()) - 40.0
+    obs = make_observation(depth.astype(np.float32), hand, np.asarray(parts.centre[0]), INTR)
+    data = RF.sample_data(obs, INTR, CFG.n_points, CFG.seed)
+    share = np.asarray(RF.visible_share(prev, SHAPE, data, INTR, CFG.occluder_margin_mm))
+    assert share[0] < CFG.contact_visible < share[1:].min(), share
+    assert CFG.hidden_posture
+    moved, tip = {}, {}
+    for name, cfg in (("rule", CFG), ("none", dataclasses.replace(CFG, hidden_posture=False))):
+        out = _refine(prev, prev, obs, SHAPE, LIMITS, INTR, cfg)
+        pose, _ = H.inverse(out.parts, SHAPE)
+        moved[name] = float(np.asarray(H.free_angles(pose.angles))[1] - off_free[1])
+        kp, kt = (np.asarray(H.keypoints(p, SHAPE)) for p in (out.parts, parts))
+        tip[name] = float(np.linalg.norm(kp[4] - kt[4]))
+    assert abs(moved["rule"]) < 0.03 and tip["rule"] > 20.0, (moved, tip)
+    assert moved["none"] < -0.2 and tip["none"] < 2.0, (moved, tip)
+
+
 def test_data_in_front_of_a_part_pulls_less_than_data_behind_it():
     """Skin 40 mm in front of a finger part (where nothing in the model is) may be something
     hiding it; bounded at ``occluded_robust`` it moves the hand ~3x less than when it costs as
@@ -567,8 +602,9 @@ def test_temporal_angles_are_bounded_and_a_held_digits_posture_is_not():
     ``temporal_angle_sigma`` and c ``temporal_angle_robust`` (NumPy; None: Δ/σ). The held
     posture: for a digit the contact term holds, the residuals of its abduction and twist (the
     thumb's CMC abduction and twist, free angles 1 and 2; a finger's MCP abduction, 4k + 2) are
-    Δ/``held_posture_sigma`` instead, unbounded; every other residual, and every residual of a
-    digit not held, is unchanged."""
+    Δ/``held_posture_sigma`` instead, unbounded — and so for a digit only hidden, which
+    ``hidden_posture`` holds too; every other residual, and every residual of a digit not
+    held, is unchanged."""
     pose = _pose(3)
     obs, _ = _observe(pose)
     data = RF.sample_data(obs, INTR, CFG.n_points)
@@ -580,8 +616,11 @@ def test_temporal_angles_are_bounded_and_a_held_digits_posture_is_not():
     sigma, c = CFG.temporal_angle_sigma, CFG.temporal_angle_robust
     assert c is not None  # the defaults bound the term
     held = jnp.array([True, False, True, False, False])  # the thumb and the middle finger
-    for contact, scaled in ((held, [1, 2, 10]), (jnp.zeros(5, bool), [])):
-        prior = RF._Prior.of(pose, contact, jnp.full(3, jnp.nan))
+    none = jnp.zeros(5, bool)
+    # held by the contact term, or only hidden (``hidden_posture``: ``held`` without contact)
+    for contact, hidden, scaled in ((held, None, [1, 2, 10]), (none, held, [1, 2, 10]),
+                                    (none, None, [])):  # fmt: skip
+        prior = RF._Prior.of(pose, contact, jnp.full(3, jnp.nan), held=hidden)
         r_off, r_on, r_lin = (np.asarray(_residuals(params, pose.palm_rotation, data, prior,
                               SHAPE, LIMITS, INTR, k)) for k in (off, on, linear))  # fmt: skip
         # the 21 angle residuals, in free-angle order (hand.FREE_DOF): only they are bounded
