@@ -121,10 +121,10 @@ def track_recording(
             palm_velocity(palm[i], palm[i - 1], bool(no_data[i - 1])) for i in range(1, start + 1)
         ]
         previous = state.parts  # the pose each frame was tracked from
-        for position in range(start):  # the hand point and start pose each frame had (step)
-            move = np.float32(config.prediction) * velocity[position]
+        for position in range(start):  # the start pose each frame had (tracker.step): the
+            move = np.float32(config.prediction) * velocity[position]  # previous one, predicted
             start_pose = H.PartPoses(np.asarray(previous.centre) + move, previous.rotation)
-            tracker.replay_segmentation(rec[position], palm[position] + move, start_pose)
+            tracker.replay_segmentation(rec[position], start_pose.centre[0], start_pose)
             previous = H.PartPoses(np.asarray(centres[position]), np.asarray(rotations[position]))
         centre, rotation = writer.last_parts()
         state = HandState.from_parts(H.PartPoses(centre, rotation), tracker.shape,
