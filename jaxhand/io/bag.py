@@ -431,10 +431,11 @@ class BagRecording(Reader):
         self._next = 0
 
     def _close_playback(self, *, collect: bool = True) -> None:
-        if self._stream is not None:
-            self._stream.close()
-        if self._play is not None:
-            self._play.close()
+        stream, play = getattr(self, "_stream", None), getattr(self, "_play", None)
+        if stream is not None:
+            stream.close()
+        if play is not None:
+            play.close()
         self._play, self._stream = None, None
         if collect:
             gc.collect()  # the rs frames of the old playback, before a new one opens the file
