@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -20,10 +21,16 @@ import numpy as np
 
 __all__ = [
     "AZURE_KINECT_NFOV",
+    "AZURE_KINECT_WFOV",
     "CAMERAS",
     "Intrinsics",
     "KINECT_V1",
+    "KINECT_V2",
+    "ORBBEC_FEMTO",
+    "PRESETS",
+    "REALSENSE_D415",
     "REALSENSE_D435",
+    "REALSENSE_SR300",
     "REALSENSE_SR305",
     "backproject",
     "backproject_jax",
@@ -31,6 +38,7 @@ __all__ = [
     "depth_to_points_jax",
     "pixel_rays",
     "pixel_rays_jax",
+    "preset",
     "project",
     "project_jax",
 ]
@@ -71,19 +79,27 @@ class Intrinsics:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Intrinsics:
-        """Build from a ``camera.json`` dictionary; unknown keys are ignored."""
+        """Build from a ``camera.json`` dictionary; unknown keys are ignored. A ValueError
+        names what is missing or not a number (sizes must be whole numbers, the rest finite)."""
+        if not isinstance(d, dict):
+            raise ValueError(f"camera intrinsics must be a JSON object, got {type(d).__name__}")
         missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy") if k not in d]
         if missing:
             raise ValueError(f"camera intrinsics lack {', '.join(missing)}")
-        return cls(
-            width=int(d["width"]),
-            height=int(d["height"]),
-            fx=float(d["fx"]),
-            fy=float(d["fy"]),
-            cx=float(d["cx"]),
-            cy=float(d["cy"]),
-            depth_unit_mm=float(d.get("depth_unit_mm", 1.0)),
-        )
+        values: dict[str, Any] = {}
+        for key in ("width", "height", "fx", "fy", "cx", "cy", "depth_unit_mm"):
+            v = d.get(key, 1.0)
+            if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+                raise ValueError(f"camera intrinsics: {key} must be a number, got {v!r}")
+            if not math.isfinite(v):
+                raise ValueError(f"camera intrinsics: {key} must be finite, got {v!r}")
+            if key in ("width", "height"):
+                if v != int(v) or not 0 < v <= 1 << 16:
+                    raise ValueError(f"camera intrinsics: {key} must be 1..65536 pixels, got {v!r}")
+                values[key] = int(v)
+            else:
+                values[key] = float(v)
+        return cls(**values)
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
@@ -92,8 +108,8 @@ class Intrinsics:
     def load(cls, path: str | Path) -> Intrinsics:
         path = Path(path)
         try:
-            d = json.loads(path.read_text())
-        except json.JSONDecodeError as e:
+            d = json.loads(path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
             raise ValueError(f"{path}: not valid JSON ({e})") from e
         try:
             return cls.from_dict(d)
@@ -139,8 +155,63 @@ CAMERAS: dict[str, Intrinsics] = {
     "sr305": REALSENSE_SR305,
     "azure_nfov": AZURE_KINECT_NFOV,
 }
-"""Camera presets by name. NYU's (``jaxhand.io.nyu.NYU_KINECT``) is not here: jaxhand.io
-imports this module, so importing it back would be a cycle."""
+"""The cameras the synthetic worlds are seen through (``synth.world``), by name; every camera
+jaxhand knows is in :data:`PRESETS`. NYU's (``jaxhand.io.nyu.NYU_KINECT``) is not here:
+jaxhand.io imports this module, so importing it back would be a cycle."""
+
+# The presets below are nominal: typical of the model's depth stream in that mode, not of one
+# unit (each camera has its own factory calibration, a few pixels off). Where the recording
+# carries its own intrinsics (a .bag, an .mkv, a camera.json) those are used instead.
+
+KINECT_V2 = Intrinsics(width=512, height=424, fx=365.5, fy=365.5, cx=255.5, cy=211.5)
+"""Microsoft Kinect v2 (Kinect for Xbox One) time-of-flight depth, 512×424 (fx ≈ fy ≈ 365, as
+libfreenect2 reads from the devices). Depth in mm."""
+
+REALSENSE_D415 = Intrinsics(width=640, height=480, fx=590.0, fy=590.0, cx=319.5, cy=239.5)
+"""Intel RealSense D415 depth stream at 640×480 (its narrower lens: fx ≈ 590 here, ≈ 940 at
+1280×720). Depth in mm (the D4xx default)."""
+
+REALSENSE_SR300 = Intrinsics(
+    width=640, height=480, fx=476.0, fy=476.0, cx=319.5, cy=239.5, depth_unit_mm=0.125
+)
+"""Intel RealSense SR300 depth stream at 640×480: the SR305's depth module (fx ≈ 476), the
+principal point at the image centre; 0.125 mm units (its default depth scale)."""
+
+AZURE_KINECT_WFOV = Intrinsics(width=1024, height=1024, fx=504.0, fy=504.0, cx=511.5, cy=511.5)
+"""Azure Kinect depth camera, WFOV unbinned (1024×1024): the same sensor and lens as NFOV, the
+whole image. Its 120° field is far from a pinhole's: the edges are only roughly right without
+the lens distortion this model leaves out. Depth in mm."""
+
+ORBBEC_FEMTO = Intrinsics(width=640, height=576, fx=504.0, fy=504.0, cx=319.5, cy=287.5)
+"""Orbbec Femto (Bolt, Mega) depth camera in its Azure Kinect-compatible NFOV unbinned mode
+(640×576, fx ≈ fy ≈ 504). Depth in mm."""
+
+PRESETS: dict[str, Intrinsics] = {
+    "kinect_v1": KINECT_V1,
+    "kinect_v2": KINECT_V2,
+    "d415": REALSENSE_D415,
+    "d435": REALSENSE_D435,
+    "sr300": REALSENSE_SR300,
+    "sr305": REALSENSE_SR305,
+    "azure_nfov": AZURE_KINECT_NFOV,
+    "azure_wfov": AZURE_KINECT_WFOV,
+    "femto": ORBBEC_FEMTO,
+}
+"""Every camera preset by name (``--camera NAME`` on the command line): Kinect v1 and v2,
+RealSense D415, D435, SR300, SR305, Azure Kinect NFOV and WFOV (unbinned), Orbbec Femto."""
+
+_ALIASES = {"kinect": "kinect_v1", "primesense": "kinect_v1", "azure": "azure_nfov",
+            "azure_kinect": "azure_nfov", "femto_bolt": "femto", "femto_mega": "femto"}  # fmt: skip
+
+
+def preset(name: str) -> Intrinsics:
+    """The preset called ``name`` (case, ``-`` and spaces ignored: ``"Kinect-v2"``); a
+    ValueError naming the presets when there is none."""
+    key = name.strip().lower().replace("-", "_").replace(" ", "_")
+    key = _ALIASES.get(key, key)
+    if key not in PRESETS:
+        raise ValueError(f"no camera preset {name!r}; presets: {', '.join(PRESETS)}")
+    return PRESETS[key]
 
 
 # ----------------------------------------------------------------------------- NumPy (host)

@@ -442,3 +442,129 @@ def test_npz_plain_arrays_with_intrinsic_keys(tmp_path):
     np.savez(path, frames=depth)
     with pytest.raises(RecordingError, match=r"plain\.npz: no 'depth' array"):
         open_recording(path)
+
+
+# ----------------------------------------------------------------------------- one folder per frame
+
+
+def make_perframe(root: Path, names=("1", "2", "3"), colour=("color.png", "rgb.png", None)):
+    depth, color, _ = make_frames(len(names))
+    for k, name in enumerate(names):
+        (root / name).mkdir(parents=True)
+        cv2.imwrite(str(root / name / "depth.png"), np.rint(depth[k]).astype(np.uint16))
+        if colour[k % len(colour)]:
+            cv2.imwrite(str(root / name / colour[k % len(colour)]), color[k][..., ::-1])
+        (root / name / "mask.png").write_bytes(b"ignored")
+    SMALL.save(root / "camera.json")
+    return depth, color
+
+
+def test_one_folder_per_frame(tmp_path):
+    depth, color = make_perframe(tmp_path / "rec")
+    (tmp_path / "rec" / "init.json").write_text(
+        json.dumps({"frame": 2, "keypoints_mm": np.ones((21, 3)).tolist()})
+    )
+    rec = open_recording(tmp_path / "rec")
+    assert rec.format == "perframe" and rec.indices == [1, 2, 3] and rec.has_color
+    assert rec.intrinsics == SMALL and rec.init["frame"] == 2
+    frames = list(rec)
+    for k, f in enumerate(frames):
+        np.testing.assert_array_equal(f.depth_mm, np.rint(depth[k]))
+        assert f.depth_path == str(tmp_path / "rec" / str(k + 1) / "depth.png")
+    np.testing.assert_array_equal(frames[0].color, color[0])  # color.png
+    np.testing.assert_array_equal(frames[1].color, color[1])  # rgb.png
+    assert frames[2].color is None and frames[2].flags == ("missing_color",)
+    assert "perframe" in rec.summary()
+
+
+def test_one_folder_per_frame_named_otherwise_is_sorted_naturally(tmp_path):
+    make_perframe(tmp_path / "rec", names=("10", "2", "_4", "_10", "b"), colour=(None,))
+    rec = open_recording(tmp_path / "rec")
+    order = [Path(rec[i].depth_path).parent.name for i in range(len(rec))]
+    assert order == ["2", "10", "_4", "_10", "b"] and rec.indices == [0, 1, 2, 3, 4]
+    assert not rec.has_color
+    with pytest.warns(GapWarning):  # integer names are frame numbers
+        assert open_recording(_numbered(tmp_path)).indices == [1, 2, 5]
+
+
+def _numbered(tmp_path):
+    make_perframe(tmp_path / "numbered", names=("5", "2", "1"), colour=(None,))
+    return tmp_path / "numbered"
+
+
+def test_one_folder_per_frame_truncated_depth_is_skipped(tmp_path):
+    make_perframe(tmp_path / "rec")
+    p = tmp_path / "rec" / "2" / "depth.png"
+    p.write_bytes(p.read_bytes()[:40])
+    with pytest.raises(RecordingError, match="2/depth.png"):
+        open_recording(tmp_path / "rec")[1]
+    with pytest.warns(UnreadableFrameWarning):
+        frames = list(open_recording(tmp_path / "rec", on_error="skip"))
+    assert [f.ok for f in frames] == [True, False, True]
+
+
+def test_hmodel_real_frames_one_folder_each():
+    d = data_dir("hmodel_realsense_andrii")
+    from jaxhand.io import CameraSpec
+
+    spec = CameraSpec(fx=287.26, fy=287.26, cx=160.0, cy=120.0)
+    rec = open_recording(d, intrinsics=spec)
+    assert rec.format == "perframe" and len(rec) == 11 and rec.has_color
+    assert rec.intrinsics.shape == (240, 320) and rec.intrinsics.fx == 287.26
+    f = rec[0]
+    assert f.color.shape == (240, 320, 3) and 200 < f.depth_mm[f.depth_mm > 0].min() < 400
+
+
+@pytest.mark.parametrize(("suffix", "extra"), [(".bag", "realsense"), (".mkv", "azure")])
+def test_bag_and_mkv_need_their_extra(tmp_path, monkeypatch, suffix, extra):
+    """``.bag`` and ``.mkv`` are registered; their readers are imported only when one is opened,
+    and a missing dependency is a one-line error naming the pip extra."""
+    import sys
+
+    from jaxhand.io import detect_format
+
+    p = tmp_path / f"rec{suffix}"
+    p.write_bytes(b"")
+    assert detect_format(p) == (suffix[1:], p)
+    module = {".bag": "jaxhand.io.bag", ".mkv": "jaxhand.io.mkv"}[suffix]
+    monkeypatch.setitem(sys.modules, module, None)  # as if absent
+    with pytest.raises(RecordingError, match=rf"pip install 'jaxhand\[{extra}\]'"):
+        open_recording(p)
+
+
+# ----------------------------------------------------------------------------- which hand
+
+
+def test_keypoints_tell_a_left_hand_from_a_right_one():
+    import jax.numpy as jnp
+
+    from jaxhand import hand as H
+    from jaxhand.io.keypoints import keypoints_hand
+    from jaxhand.rotations import exp_so3
+
+    angles = np.zeros((15, 3))
+    angles[:, 0] = 0.3  # a relaxed hand: every joint a little flexed
+    rng = np.random.default_rng(0)
+    for side in ("right", "left"):
+        shape = H.HandShape.default(handedness=side)
+        for _ in range(3):  # any orientation and place
+            R = exp_so3(jnp.asarray(rng.normal(size=3)))
+            pose = H.KinematicPose(jnp.asarray(rng.uniform(-200, 200, 3)), R, jnp.asarray(angles))
+            kp = np.asarray(H.forward_keypoints(pose, shape))
+            assert keypoints_hand(kp) == side
+            mirrored = kp * np.array([-1.0, 1.0, 1.0])  # a mirror makes the other hand
+            assert keypoints_hand(mirrored) == ("left" if side == "right" else "right")
+    flat = np.array(H.forward_keypoints(H.KinematicPose(jnp.zeros(3), jnp.eye(3),
+                                                        jnp.zeros((15, 3))), shape))  # fmt: skip
+    flat[:, 2] = 0.0  # drawn in a plane: its own mirror image
+    assert keypoints_hand(flat) is None
+    assert keypoints_hand(np.full((21, 3), np.nan)) is None
+
+
+def test_init_json_may_name_the_hand(tmp_path):
+    from jaxhand.io.keypoints import parse_init
+
+    kp = np.ones((21, 3)).tolist()
+    assert parse_init({"frame": 0, "keypoints_mm": kp, "hand": "left"}, "x")["hand"] == "left"
+    with pytest.raises(RecordingError, match="'hand' must be"):
+        parse_init({"frame": 0, "keypoints_mm": kp, "hand": "L"}, "x")

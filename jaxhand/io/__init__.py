@@ -7,12 +7,15 @@ folder with :class:`RecordingWriter` / :func:`write_recording` (or ``.npz`` with
 Where things are:
 
 - ``open``: :func:`open_recording`, :func:`detect_format`, :data:`FORMATS`
-- one reader per layout: ``folder`` (native and flat folders), ``tum``, ``nyu``, ``npz``
+- one reader per layout: ``folder`` (native and flat folders), ``tum``, ``nyu``, ``npz``,
+  ``perframe`` (one sub-folder per frame); ``bag`` and ``mkv`` (optional extras, imported when
+  such a file is opened)
 - ``recording``: :class:`Recording`, the base of every reader (frame access, metadata, summary);
   ``reader``: its subclass that resolves intrinsics and timestamps, for image-file layouts
 - ``frame``: :class:`Frame`; ``errors``: the exception and warnings
-- ``decode`` (PNG -> depth counts, colour), ``intrinsics``, ``numbering`` (gaps,
-  timestamps.csv), ``keypoints`` (init.json, ground truth): helpers the readers share
+- ``decode`` (PNG -> depth counts, colour), ``intrinsics`` (and :class:`CameraSpec`, the camera
+  as a user says it), ``numbering`` (gaps, timestamps.csv), ``keypoints`` (init.json, ground
+  truth, which hand), ``plausible`` (is the depth that of a hand at a table?): helpers
 - ``writer``: :class:`RecordingWriter`, :func:`write_recording`, :func:`write_npz`
 """
 
@@ -25,6 +28,7 @@ from jaxhand.io.errors import (
 )
 from jaxhand.io.folder import SR305
 from jaxhand.io.frame import Frame
+from jaxhand.io.intrinsics import CameraSpec
 from jaxhand.io.nyu import NYU_KINECT
 from jaxhand.io.open import FORMATS, detect_format, open_recording
 from jaxhand.io.recording import Recording
@@ -33,6 +37,7 @@ from jaxhand.io.writer import RecordingWriter, depth_to_counts, write_npz, write
 
 __all__ = [
     "FORMATS",
+    "CameraSpec",
     "NYU_KINECT",
     "SR305",
     "TUM_FR1",

@@ -1,7 +1,9 @@
-"""Checks of the hand annotations a recording may carry: ``init.json`` and ground truth.
+"""Checks of the hand annotations a recording may carry: ``init.json`` and ground truth, and
+which hand (left or right) 21 keypoints are.
 
-``init.json`` gives the starting pose, ``{"frame": int, "keypoints_mm": 21 x 3}``; ground truth
-is a (T, 21, 3) array in mm, one row per frame in reading order. Shared by readers and writer.
+``init.json`` gives the starting pose, ``{"frame": int, "keypoints_mm": 21 x 3}``, optionally
+``"hand": "left"`` or ``"right"``; ground truth is a (T, 21, 3) array in mm, one row per frame
+in reading order. Shared by readers and writer.
 """
 
 from __future__ import annotations
@@ -13,9 +15,10 @@ import numpy as np
 
 from jaxhand.io.errors import RecordingError
 
-__all__ = ["N_KEYPOINTS", "check_keypoints_array", "parse_init"]
+__all__ = ["HANDS", "N_KEYPOINTS", "check_keypoints_array", "keypoints_hand", "parse_init"]
 
 N_KEYPOINTS = 21
+HANDS = ("left", "right")
 
 
 def parse_init(obj: Any, where: str, indices: Sequence[int] | None = None) -> dict:
@@ -40,6 +43,9 @@ def parse_init(obj: Any, where: str, indices: Sequence[int] | None = None) -> di
         )
     if not np.isfinite(kp).all():
         raise RecordingError(f"{where}: 'keypoints_mm' has non-finite values")
+    hand = obj.get("hand")
+    if hand is not None and hand not in HANDS:
+        raise RecordingError(f'{where}: \'hand\' must be "left" or "right", got {hand!r}')
     frame = int(frame)
     if indices is not None and frame not in set(indices):
         raise RecordingError(
@@ -58,3 +64,34 @@ def check_keypoints_array(arr: np.ndarray, where: str, n_frames: int | None = No
             f"{where}: keypoints have {arr.shape[0]} rows, the recording has {n_frames} frames "
             "(one row per frame, in reading order)"
         )
+
+
+_DIGITS = (1, 2, 3, 4, 6, 7, 8, 10, 11, 12, 14, 15, 16, 18, 19, 20)  # all but wrist and MCPs
+_FLAT = 0.02  # below this share of the palm's length off its plane: a flat hand, undecided
+
+
+def keypoints_hand(keypoints_mm) -> str | None:
+    """Which hand 21 keypoints (MediaPipe order, mm, camera frame) are: ``"right"``,
+    ``"left"``, or None when they cannot tell.
+
+    A left hand is a mirrored right one, and a mirror flips the sign of a triple product: with
+    the palm's axis ``a`` (wrist to middle MCP) and its breadth ``b`` (little MCP to index MCP),
+    the thumb and the flexed fingers lie on the palmar side of the palm, along ``a × b`` on a
+    left hand and against it on a right one. The sign of the digits' mean offset along it is
+    the answer; a hand flatter than 2 % of its palm's length (a hand drawn in a plane, which is
+    its own mirror image) and keypoints with NaN cannot tell.
+    """
+    kp = np.asarray(keypoints_mm, np.float64)
+    if kp.shape != (N_KEYPOINTS, 3) or not np.isfinite(kp).all():
+        return None
+    a, b = kp[9] - kp[0], kp[5] - kp[17]
+    n = np.cross(a, b)
+    size = float(np.linalg.norm(a))
+    if not size > 0 or not np.linalg.norm(n) > 0:
+        return None
+    n /= np.linalg.norm(n)
+    centre = kp[[0, 5, 9, 13, 17]].mean(axis=0)
+    offset = float(np.mean((kp[list(_DIGITS)] - centre) @ n))
+    if abs(offset) < _FLAT * size:
+        return None
+    return "left" if offset > 0 else "right"

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import struct
 import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -25,6 +26,11 @@ from jaxhand.io.keypoints import check_keypoints_array, parse_init
 from jaxhand.io.reader import Reader
 
 __all__ = ["NpzRecording"]
+
+_BROKEN = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, struct.error,
+           NotImplementedError, OverflowError)  # fmt: skip
+"""What a damaged archive raises from zipfile and NumPy's .npy reading (ValueError: a bad
+header, a member shorter than its header says, ...)."""
 
 
 class _NpzArray:
@@ -75,7 +81,9 @@ class _NpzArray:
             with zipfile.ZipFile(self.zpath) as zf, zf.open(self.name) as f:
                 f.seek(self.header_len + i * self.item_bytes)
                 return self._decode(f.read(self.item_bytes), i)
-        except (OSError, zipfile.BadZipFile, EOFError) as e:
+        except RecordingError:
+            raise
+        except _BROKEN as e:
             raise RecordingError(f"{self.zpath}: cannot read {self.name}[{i}] ({e})") from e
 
     def iterate(self) -> Iterator[np.ndarray]:
@@ -106,6 +114,14 @@ class NpzRecording(Reader):
     ) -> None:
         super().__init__(path, on_error=on_error, fps=fps)
         self.format = "npz"
+        try:
+            self._open(intrinsics, depth_unit_mm)
+        except RecordingError:
+            raise
+        except _BROKEN as e:
+            raise RecordingError(f"{self.path}: not a readable .npz recording ({e})") from e
+
+    def _open(self, intrinsics: Intrinsics | None, depth_unit_mm: float | None) -> None:
         try:
             zf = zipfile.ZipFile(self.path)
         except (zipfile.BadZipFile, OSError) as e:
@@ -211,7 +227,7 @@ class NpzRecording(Reader):
         for pos in range(len(self)):
             try:
                 frame = self._make(pos, next(depth), next(color) if color is not None else None)
-            except (RecordingError, OSError, zipfile.BadZipFile, EOFError):
+            except (RecordingError, *_BROKEN):
                 # The stream is broken: go on frame by frame (raises or skips per on_error).
                 for rest in range(pos, len(self)):
                     yield self._get(rest)
@@ -225,8 +241,11 @@ class NpzRecording(Reader):
         """Ground truth (T, 21, 3) mm from the ``groundtruth_keypoints`` array, or None."""
         if not self._has_gt:
             return None
-        with np.load(self.path, allow_pickle=False) as z:
-            arr = z["groundtruth_keypoints"]
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                arr = z["groundtruth_keypoints"]
+        except _BROKEN as e:
+            raise RecordingError(f"{self.path}: cannot read groundtruth_keypoints ({e})") from e
         check_keypoints_array(arr, f"{self.path}: groundtruth_keypoints", len(self))
         return arr
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxhand.io.decode import read_text
 from jaxhand.io.errors import RecordingError
 
 __all__ = ["format_gaps", "index_gaps", "read_timestamps_csv"]
@@ -47,7 +48,7 @@ def format_gaps(gaps: Sequence[tuple[int, int]], limit: int = 10) -> str:
 def read_timestamps_csv(path: Path) -> dict[int, float]:
     """``timestamps.csv`` (``frame,t_seconds``, header optional) -> {frame: seconds}."""
     out: dict[int, float] = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
+    for n, line in enumerate(read_text(path).splitlines(), 1):
         s = line.strip()
         if not s:
             continue
@@ -57,7 +58,10 @@ def read_timestamps_csv(path: Path) -> dict[int, float]:
         try:
             if len(parts) != 2:
                 raise ValueError
-            out[int(parts[0])] = float(parts[1])
+            t = float(parts[1])
+            if not np.isfinite(t):
+                raise ValueError
+            out[int(parts[0])] = t
         except ValueError:
             raise RecordingError(
                 f"{path}, line {n}: expected 'frame,t_seconds' (an integer and seconds), got {s!r}"

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxhand.camera import Intrinsics
-from jaxhand.io.decode import decode_color, read_image
+from jaxhand.io.decode import decode_color, read_image, read_text
 from jaxhand.io.errors import GapWarning, RecordingError, UnreadableFrameWarning
 from jaxhand.io.frame import Frame
 from jaxhand.io.intrinsics import intrinsics_text
@@ -47,6 +47,9 @@ class Recording:
         Millimetres per raw depth count in the files.
     intrinsics_source : str
         Where the intrinsics came from (``"camera.json"``, ``"given"``, a default's name).
+    intrinsics_assumed : bool
+        True when nothing said the camera and a default was assumed (a
+        :class:`~jaxhand.io.errors.MissingIntrinsicsWarning` was given).
     fps : float
         Frame rate used for timestamps when the recording has none.
     index_step : int
@@ -63,6 +66,7 @@ class Recording:
         self.source_intrinsics: Intrinsics
         self.depth_unit_mm: float = 1.0
         self.intrinsics_source: str = ""
+        self.intrinsics_assumed = False
         self.index_step = 1
         self._indices: list[int] = []
         self._timestamps = np.zeros(0)
@@ -105,8 +109,8 @@ class Recording:
         init_path = folder / "init.json"
         if init_path.is_file():
             try:
-                obj = json.loads(init_path.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as e:
+                obj = json.loads(read_text(init_path))
+            except (json.JSONDecodeError, RecursionError) as e:
                 raise RecordingError(f"{init_path}: not valid JSON ({e})") from e
             self._init = parse_init(obj, str(init_path), self._indices)
         gt = folder / "groundtruth" / "keypoints.npy"

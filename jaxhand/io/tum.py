@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxhand.camera import Intrinsics
+from jaxhand.io.decode import read_text
 from jaxhand.io.errors import RecordingError
 from jaxhand.io.folder import FolderRecording
 from jaxhand.io.recording import Recording
@@ -28,7 +29,7 @@ def _read_tum_list(path: Path) -> tuple[np.ndarray, list[str]]:
     """TUM ``rgb.txt``/``depth.txt`` -> timestamps (s) and file names (relative)."""
     ts: list[float] = []
     files: list[str] = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
+    for n, line in enumerate(read_text(path).splitlines(), 1):
         s = line.strip()
         if not s or s.startswith("#"):
             continue
@@ -36,7 +37,10 @@ def _read_tum_list(path: Path) -> tuple[np.ndarray, list[str]]:
         try:
             if len(parts) < 2:
                 raise ValueError
-            ts.append(float(parts[0]))
+            t = float(parts[0])
+            if not np.isfinite(t):
+                raise ValueError
+            ts.append(t)
         except ValueError:
             raise RecordingError(
                 f"{path}, line {n}: expected 'timestamp filename', got {s!r}"
