@@ -16,7 +16,8 @@ CSV rows are appended and flushed as each frame finishes; the arrays live in mem
 ``.npy`` files (``keypoints.npy`` and ``.parts_*.npy``) flushed with them, and ``parts.npz`` is
 packed from those on :meth:`ResultWriter.close`. ``resume=True`` reopens a folder and continues
 after the last frame written: rows of frames written after the last complete one are dropped, so
-a run interrupted and resumed gives the same files as one that was not.
+a run interrupted and resumed gives the same files as one that was not; with ``extend=True`` a
+run over fewer frames (a trial of the first few) grows to the new length.
 """
 
 from __future__ import annotations
@@ -73,9 +74,11 @@ class _Csv:
         if resume and path.exists():
             with path.open(newline="") as f:
                 rows = list(csv.reader(f))
-            if rows and rows[0] != header:
+            old = rows[0] if rows else header
+            if old != header[: len(old)]:
                 raise ValueError(f"{path}: columns differ from this run's; cannot resume")
-            rows = rows[1 : 1 + keep_frames]
+            pad = [""] * (len(header) - len(old))  # columns added since: empty for old rows
+            rows = [r + pad for r in rows[1 : 1 + keep_frames]]
             self._f = path.open("w", newline="")
             self._w = csv.writer(self._f)
             self._w.writerow(header)
@@ -99,7 +102,10 @@ class ResultWriter:
 
     ``n_frames`` is the recording's length (rows of the arrays); ``quality_columns`` the names
     of the per-frame quality figures and flags (written to quality.csv in that order); ``run``
-    the configuration and versions for run.json.
+    the configuration and versions for run.json. With ``resume`` a folder's run is continued;
+    a run over another number of frames is refused (another recording) unless ``extend``
+    (the caller has checked the recording): then one over fewer frames grows to
+    ``n_frames``, and one over more keeps its length (``n_frames`` becomes its).
     """
 
     def __init__(
@@ -110,6 +116,7 @@ class ResultWriter:
         quality_columns: Sequence[str],
         run: Mapping[str, Any] | None = None,
         resume: bool = False,
+        extend: bool = False,
     ):
         self.out = Path(out)
         self.n_frames = int(n_frames)
@@ -119,7 +126,10 @@ class ResultWriter:
         previous = {}
         if resume and self._run_path.exists():
             previous = json.loads(self._run_path.read_text())
-            if previous.get("n_frames") != self.n_frames:
+            before = previous.get("n_frames")
+            if extend and isinstance(before, int):
+                self.n_frames = max(self.n_frames, before)
+            elif before != self.n_frames:
                 raise ValueError(
                     f"{self._run_path}: was a run over {previous.get('n_frames')} frames, "
                     f"this recording has {self.n_frames}; cannot resume"
@@ -132,9 +142,7 @@ class ResultWriter:
         for name, tail in shapes.items():
             path = self.out / f"{name}.npy"
             if mode == "r+" and path.exists():
-                arr = np.lib.format.open_memmap(path, mode="r+")
-                if arr.shape != (self.n_frames, *tail):
-                    raise ValueError(f"{path}: shape {arr.shape} does not fit this recording")
+                arr = self._reopen(path, (self.n_frames, *tail), np.nan, extend)
                 arr[self.done :] = np.nan
             else:
                 arr = np.lib.format.open_memmap(
@@ -144,9 +152,7 @@ class ResultWriter:
             self._arrays[name] = arr
         frames_path = self.out / ".frames.npy"
         if mode == "r+" and frames_path.exists():
-            self._frame_index = np.lib.format.open_memmap(frames_path, mode="r+")
-            if self._frame_index.shape != (self.n_frames,):
-                raise ValueError(f"{frames_path}: shape does not fit this recording")
+            self._frame_index = self._reopen(frames_path, (self.n_frames,), -1, extend)
             self._frame_index[self.done :] = -1
         else:
             self._frame_index = np.lib.format.open_memmap(
@@ -166,6 +172,24 @@ class ResultWriter:
         self.run["frames_done"] = self.done
         self.run.setdefault("started", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         self._write_run()
+
+    @staticmethod
+    def _reopen(path: Path, shape: tuple[int, ...], fill, extend: bool) -> np.memmap:
+        """Open an array of a run being resumed; with ``extend`` one with fewer rows than
+        ``shape`` is first grown to it (new rows ``fill``), through a temporary file."""
+        arr = np.lib.format.open_memmap(path, mode="r+")
+        if extend and arr.shape[1:] == shape[1:] and arr.shape[0] < shape[0]:
+            tmp = path.with_name(f"{path.stem}.tmp.npy")
+            grown = np.lib.format.open_memmap(tmp, mode="w+", dtype=arr.dtype, shape=shape)
+            grown[: arr.shape[0]] = arr
+            grown[arr.shape[0] :] = fill
+            grown.flush()
+            del arr, grown
+            os.replace(tmp, path)
+            arr = np.lib.format.open_memmap(path, mode="r+")
+        if arr.shape != shape:
+            raise ValueError(f"{path}: shape {arr.shape} does not fit this recording")
+        return arr
 
     # -------------------------------------------------------------------------------------------
     def write(

@@ -7,7 +7,10 @@ scripts can call it too. The result folder layout is :mod:`jaxhand.results`'.
 from __future__ import annotations
 
 import csv
+import json
+import os
 import platform
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -19,7 +22,15 @@ from jaxhand.io import open_recording
 from jaxhand.results import ResultWriter
 from jaxhand.tracker import QUALITY_COLUMNS, HandState, Tracker, TrackerConfig, palm_velocity
 
-__all__ = ["Progress", "render_results", "shape_from_run", "track_recording"]
+__all__ = [
+    "Progress",
+    "choose_hand",
+    "health_line",
+    "render_results",
+    "run_health",
+    "shape_from_run",
+    "track_recording",
+]
 
 
 class Progress:
@@ -75,6 +86,130 @@ def _versions() -> dict:
     }
 
 
+RESULT_FILES = ("angles.csv", "keypoints.csv", "keypoints.npy", "arm.csv", "quality.csv",
+                "ball.csv", "parts.npz", "run.json", "evaluation.json", ".parts_centre.npy",
+                ".parts_rotation.npy", ".frames.npy", "render")  # fmt: skip
+"""What a result folder holds (``jaxhand.results``, ``render/``, ``evaluation.json``): what
+``overwrite`` removes, and all that an existing folder may hold to be taken for a result."""
+
+LOST_RUN = 5
+"""Consecutive low-quality frames from which the hand is called probably lost."""
+
+QUALITY_FILE_COLUMNS = (*QUALITY_COLUMNS, "frame_flags")
+"""quality.csv's columns: the tracker's, and the reader's flags of the frame (``unreadable``
+for a frame that could not be read and was skipped, ``missing_color``, ...)."""
+
+NO_INIT = (
+    "{path}: no init.json: tracking starts from the hand's 21 keypoints (mm) in its first "
+    'frame, written to init.json beside the frames ({{"frame": 0, "keypoints_mm": [[x, y, z] '
+    "x 21]}}, DESIGN.md)"
+)
+
+
+class _FlagsSeen:
+    """The recording as the tracker reads it, remembering each frame's reader flags."""
+
+    def __init__(self, rec) -> None:
+        self._rec = rec
+        self.flags: dict[int, tuple[str, ...]] = {}
+
+    def __len__(self) -> int:
+        return len(self._rec)
+
+    def __getitem__(self, position: int):
+        frame = self._rec[position]
+        self.flags[int(position)] = frame.flags
+        return frame
+
+    def __getattr__(self, name: str):
+        return getattr(self._rec, name)
+
+
+def choose_hand(rec, hand: str | None = None) -> tuple[str, str]:
+    """Which hand to track, and what said so: ``hand`` when given, else the ``hand`` that
+    ``init.json`` names, else the chirality of its keypoints (``io.keypoints.keypoints_hand``),
+    else the right."""
+    from jaxhand.io.keypoints import HANDS, keypoints_hand
+
+    if hand is not None:
+        if hand not in HANDS:
+            raise ValueError(f"--hand must be left or right, got {hand!r}")
+        return hand, "given"
+    init = rec.init
+    if init is None:
+        return "right", "default"
+    if init.get("hand") in HANDS:
+        return init["hand"], "init.json"
+    side = keypoints_hand(init["keypoints_mm"])
+    return (side, "init.json's keypoints") if side else ("right", "default")
+
+
+def _check_out(out: Path, *, resume: bool, overwrite: bool) -> list[str]:
+    """Refuse a result folder that is a file, someone else's folder, or (without ``resume``
+    or ``overwrite``) an earlier result. Returns what ``overwrite`` is to remove."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: is a file, not a result folder: choose another --out")
+    if not out.exists():
+        return []
+    present = sorted(e.name for e in os.scandir(out))
+    if not present:
+        return []
+    ours = set(present) <= set(RESULT_FILES)
+    if not ours or not (resume or (out / "run.json").exists()):
+        raise ValueError(
+            f"{out}: not empty and not a result folder of jaxhand track (it holds "
+            f"{', '.join(present[:3])}{', ...' if len(present) > 3 else ''}): choose a new "
+            "or empty --out"
+        )
+    if resume:
+        return []
+    if not overwrite:
+        raise ValueError(
+            f"{out}: already holds a result: --resume continues it, --overwrite replaces it"
+        )
+    return present
+
+
+def _remove(out: Path, names: list[str]) -> None:
+    for name in names:
+        p = out / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+
+
+def _check_resume(out: Path, rec, side: str) -> None:
+    """A run is resumed only on its own recording and hand."""
+    path = out / "run.json"
+    if not path.exists():
+        return
+    try:
+        run = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not readable ({e}): --overwrite starts afresh") from e
+    before = run.get("recording")
+    if before and Path(before).is_absolute() and Path(before) != _absolute(rec.path):
+        raise ValueError(
+            f"{out}: is a run on {before}, not on {_absolute(rec.path)}: resume it with that "
+            "recording, or --overwrite"
+        )
+    if run.get("recording_frames", len(rec)) != len(rec):
+        raise ValueError(
+            f"{out}: is a run on a recording of {run['recording_frames']} frames, this one has "
+            f"{len(rec)}: resume it with that recording, or --overwrite"
+        )
+    if run.get("handedness", side) != side:
+        raise ValueError(
+            f"{out}: tracked the {run['handedness']} hand, this run the {side}: say "
+            f"--hand {run['handedness']} to resume it, or --overwrite"
+        )
+
+
+def _absolute(path) -> Path:
+    return Path(os.path.abspath(Path(path).expanduser()))
+
+
 def track_recording(
     recording,
     out,
@@ -83,40 +218,71 @@ def track_recording(
     resume: bool = False,
     stop: int | None = None,
     progress: bool = True,
+    hand: str | None = None,
+    overwrite: bool = False,
+    on_error: str = "raise",
 ) -> dict:
     """Track ``recording`` (a path or an open ``Recording``) into the folder ``out``.
 
     Results are written as frames finish; with ``resume`` a folder left by an interrupted run is
     continued after its last frame (the host segmentation of the frames already done is replayed
-    so that its state, and hence every later frame, is exactly as in an uninterrupted run).
-    Returns the run summary also written to ``run.json``. A recording that cannot be read stops
-    the run with a clear error, keeping every result written so far.
+    so that its state, and hence every later frame, is exactly as in an uninterrupted run), and
+    a run over fewer frames (``stop``) is extended to ``stop`` (all frames without it). An
+    existing result folder is refused unless ``resume`` or ``overwrite`` (which removes it,
+    pictures and all). ``hand`` "left" or "right" (default: :func:`choose_hand`).
+    ``on_error="skip"`` (for a path) tracks past unreadable frames: such a frame has no data,
+    keeps the pose, and is flagged in quality.csv (``no_data``, ``frame_flags`` unreadable).
+    Returns the run summary also written to ``run.json``, with its ``health``
+    (:func:`run_health`). A recording that cannot be read stops the run with a clear error,
+    keeping every result written so far.
     """
-    rec = open_recording(recording) if isinstance(recording, str | Path) else recording
+    if stop is not None and int(stop) < 1:
+        raise ValueError(f"the number of frames to track must be at least 1, got {stop}")
+    out = Path(out)
+    stale = _check_out(out, resume=resume, overwrite=overwrite)
+    if isinstance(recording, str | os.PathLike):
+        rec = open_recording(recording, on_error=on_error)
+    else:
+        rec = recording
     config = TrackerConfig() if config is None else config
     n = len(rec) if stop is None else min(int(stop), len(rec))
-    tracker = Tracker(config)
+    side, side_source = choose_hand(rec, hand)
+    if resume:
+        _check_resume(out, rec, side)
+    tracker = Tracker(config, shape=H.HandShape.default(handedness=side))
     run_info = {
-        "recording": str(rec.path),
+        "recording": str(_absolute(rec.path)),
         "format": rec.format,
+        "recording_frames": len(rec),
         "intrinsics": rec.intrinsics.to_dict(),
+        "camera": rec.source_intrinsics.to_dict(),
+        "camera_source": rec.intrinsics_source,
+        "fps": rec.fps,
+        "on_error": rec.on_error,
+        "hand_source": side_source,
         "config": config.to_dict(),
         "versions": _versions(),
     }
     t_start = time.perf_counter()
+    # The start: init.json's keypoints, fitted. The one place a recording without init.json is
+    # refused (automatic initialisation, jaxhand.detect, takes this over).
+    if rec.init is None:
+        raise ValueError(NO_INIT.format(path=rec.path))
     state = tracker.prepare(rec)
     t_prepared = time.perf_counter()
-    writer = ResultWriter(out, n, quality_columns=QUALITY_COLUMNS, run=run_info, resume=resume)
+    _remove(out, stale)  # only now: a run refused above leaves the earlier result as it was
+    writer = ResultWriter(out, n, quality_columns=QUALITY_FILE_COLUMNS, run=run_info,
+                          resume=resume, extend=True)  # fmt: skip
     writer.update_run(shape={k: np.asarray(getattr(tracker.shape, k)).tolist()
                              for k in ("lengths", "radii", "palm_axes", "attachments")},
                       handedness=tracker.shape.handedness)  # fmt: skip
     start = writer.done
-    if start > 0:  # resume: replay the host segmentation, restart from the last pose written
-        centres = np.load(Path(out) / ".parts_centre.npy", mmap_mode="r")
-        rotations = np.load(Path(out) / ".parts_rotation.npy", mmap_mode="r")
+    if 0 < start < n:  # resume: replay the host segmentation, restart from the last pose written
+        centres = np.load(out / ".parts_centre.npy", mmap_mode="r")
+        rotations = np.load(out / ".parts_rotation.npy", mmap_mode="r")
         palm = [np.asarray(state.parts.centre[0], np.float32)]  # palm before each position
         palm += [np.asarray(centres[i, 0], np.float32) for i in range(start)]
-        no_data = _read_quality(Path(out) / "quality.csv")["no_data"]
+        no_data = _read_quality(out / "quality.csv")["no_data"]
         velocity = [np.zeros(3, np.float32)] + [
             palm_velocity(palm[i], palm[i - 1], bool(no_data[i - 1])) for i in range(1, start + 1)
         ]
@@ -129,16 +295,19 @@ def track_recording(
         centre, rotation = writer.last_parts()
         state = HandState.from_parts(H.PartPoses(centre, rotation), tracker.shape,
                                      velocity=velocity[start])  # fmt: skip
+    watched = _FlagsSeen(rec)
     bar = Progress(n, enabled=progress)
-    bar.update(start)
+    bar.update(min(start, n))
     host = device = 0.0
     done_now = 0
     first_device = None
     try:
-        for result in tracker.track(rec, state=state, start=start, stop=n):
+        for result in tracker.track(watched, state=state, start=start, stop=n):
+            quality = {**result.quality,
+                       "frame_flags": " ".join(watched.flags.get(result.position, ()))}  # fmt: skip
             writer.write(result.position, result.frame, result.time, centre=result.centre,
                          rotation=result.rotation, keypoints=result.keypoints,
-                         angles=result.angles, arm=result.arm, quality=result.quality,
+                         angles=result.angles, arm=result.arm, quality=quality,
                          ball=result.ball, ball_seen=result.ball_seen)  # fmt: skip
             if first_device is None:
                 first_device = result.quality["device_ms"]  # includes compilation
@@ -159,10 +328,72 @@ def track_recording(
                 "device_s_per_frame": device / 1e3 / steady if done_now else None,
                 "wall_s": time.perf_counter() - t_start,
                 "frames_this_run": done_now + (first_device is not None),
-            }
+            },
+            health=run_health(out / "quality.csv"),
         )
         writer.close()
     return writer.run
+
+
+def run_health(quality_csv) -> dict:
+    """How a run went, from its quality.csv: frames tracked, flagged low quality, without data
+    (``no_data``), unreadable (skipped), and ``lost_from``: the first frame of the first
+    :data:`LOST_RUN` consecutive low-quality frames (None if there is no such run)."""
+    path = Path(quality_csv)
+    rows = []
+    if path.exists():
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+
+    def on(row, key):
+        return (row.get(key) or "0") not in ("0", "")
+
+    low = [on(r, "low_quality") for r in rows]
+    lost_from, run_len, first = None, 0, None
+    for r, bad in zip(rows, low, strict=True):
+        run_len = run_len + 1 if bad else 0
+        if run_len == 1:
+            first = int(r["frame"])
+        if run_len == LOST_RUN and lost_from is None:
+            lost_from = first
+    return {
+        "frames": len(rows),
+        "low_quality": int(sum(low)),
+        "no_data": sum(on(r, "no_data") for r in rows),
+        "unreadable": sum("unreadable" in (r.get("frame_flags") or "").split() for r in rows),
+        "lost_from": lost_from,
+    }
+
+
+def health_line(health: dict) -> str:
+    """One line of :func:`run_health`, as ``jaxhand track`` prints it at the end."""
+    h = health
+    parts = [f"{h['frames']} frames tracked", f"{h['low_quality']} low quality"]
+    parts.append(f"{h['no_data']} without data")
+    if h.get("unreadable"):
+        parts.append(f"{h['unreadable']} unreadable (skipped)")
+    lost = h.get("lost_from")
+    tail = (f"hand probably lost from frame {lost} ({LOST_RUN}+ low-quality frames in a row)"
+            if lost is not None else "hand not lost")  # fmt: skip
+    return "health: " + ", ".join(parts) + "; " + tail
+
+
+def read_run(out) -> dict:
+    """A result folder's run.json; a ValueError saying what is wrong when there is none."""
+    out = Path(out)
+    if not out.is_dir():
+        what = "is a file, not" if out.exists() else "no such folder: not"
+        raise ValueError(f"{out}: {what} a result folder (jaxhand track REC --out {out})")
+    path = out / "run.json"
+    if not path.is_file():
+        raise ValueError(f"{out}: no run.json: not a result folder written by jaxhand track")
+    try:
+        run = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not readable ({e})") from e
+    if not isinstance(run, dict) or "shape" not in run:
+        raise ValueError(f"{path}: not a run of jaxhand track (no hand shape)")
+    return run
 
 
 def shape_from_run(run: dict) -> H.HandShape:
@@ -187,25 +418,43 @@ def render_results(
     view3d_every: int = 10,
     video: bool = False,
     progress: bool = True,
+    intrinsics=None,
 ) -> dict:
     """Pictures of a result folder into ``out/render/``: the model over the colour image (or
     the depth picture) of each ``every``-th frame, a 3D view of model and point cloud every
     ``view3d_every`` frames, the outlier share over the frames (Fig. 3.1), and with ``video`` an
-    MP4 of the overlays (needs the ``video`` extra). Returns the paths written."""
-    import json
+    MP4 of the overlays (needs the ``video`` extra). Returns the paths written.
 
+    The recording is ``recording`` or the one run.json names, opened with the camera the run
+    used (``intrinsics``, an Intrinsics or ``io.CameraSpec``, overrides it). Pictures of an
+    earlier rendering are removed first."""
     from jaxhand import viz
-    from jaxhand.camera import depth_to_points
+    from jaxhand.camera import Intrinsics, depth_to_points
 
     out = Path(out)
-    run = json.loads((out / "run.json").read_text())
-    rec = open_recording(recording or run["recording"])
+    run = read_run(out)
+    if recording is None:
+        recording = run.get("recording")
+        if not recording or not Path(recording).exists():
+            raise ValueError(
+                f"{out}: its recording {recording} is not found from here: say where it is "
+                "with --recording REC"
+            )
+    if intrinsics is None and isinstance(run.get("camera"), dict):
+        intrinsics = Intrinsics.from_dict(run["camera"])
+    rec = open_recording(recording, intrinsics=intrinsics, on_error=run.get("on_error", "raise"),
+                         fps=run.get("fps", 30.0))  # fmt: skip
     shape = shape_from_run(run)
+    for name in ("parts.npz", "keypoints.npy", "quality.csv"):
+        if not (out / name).exists():
+            raise ValueError(f"{out}: no {name}: the run wrote no frame (jaxhand track again)")
     parts = np.load(out / "parts.npz")
     frames, centre, rotation = parts["frame"], parts["centre"], parts["rotation"]
     kp = np.load(out / "keypoints.npy")
     dest = out / "render"
     dest.mkdir(exist_ok=True)
+    for old in [*dest.glob("overlay_*.png"), *dest.glob("view3d_*.png"), dest / "overlay.mp4"]:
+        old.unlink(missing_ok=True)
     written = {"overlay": [], "view3d": []}
     positions = range(0, len(frames), max(1, every))
     bar = Progress(len(positions), label="rendering", enabled=progress)
