@@ -10,11 +10,119 @@ import argparse
 import sys
 
 
-def _cmd_info(args: argparse.Namespace) -> int:
+class _Refused(ValueError):
+    """A command's refusal, already phrased for the command line."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"wants a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"wants a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+def _number(low: float, high: float | None = None, *, strict: bool = False):
+    """An argparse type: a number >= ``low`` (> with ``strict``), <= ``high``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"wants a number, got {text!r}") from None
+        ok = (value > low if strict else value >= low) and (high is None or value <= high)
+        if not ok:  # NaN too
+            if high is not None:
+                raise argparse.ArgumentTypeError(f"must be {low:g} to {high:g}, got {text}")
+            want = f"more than {low:g}" if strict else f"{low:g} or more"
+            raise argparse.ArgumentTypeError(f"must be {want}, got {text}")
+        return value
+
+    return parse
+
+
+def _camera_spec(args: argparse.Namespace, *, required: bool = True):
+    """The camera the options say (``--camera``, ``--fx`` ...), an ``io.CameraSpec``; None when
+    they say nothing and ``required`` is False."""
+    from jaxhand.io import CameraSpec
+
+    values = {k: getattr(args, k, None) for k in ("fx", "fy", "cx", "cy")}
+    values["depth_unit_mm"] = getattr(args, "depth_unit", None)
+    camera = getattr(args, "camera", None)
+    if not required and camera is None and all(v is None for v in values.values()):
+        return None
+    return CameraSpec.parse(camera, required=required, **values)
+
+
+def _open(args: argparse.Namespace, path, *, required: bool = True, on_error: str = "raise"):
+    """Open a recording with the camera the options say (refused, with ``required``, when
+    nothing says it)."""
     from jaxhand.io import open_recording
 
-    rec = open_recording(args.recording)
+    fps = getattr(args, "fps", None) or 30.0
+    return open_recording(path, intrinsics=_camera_spec(args, required=required), fps=fps,
+                          on_error=on_error)  # fmt: skip
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    import warnings
+
+    from jaxhand.io import MissingIntrinsicsWarning
+    from jaxhand.io.plausible import depth_unit_problem
+
+    with warnings.catch_warnings():  # said once, below, in the command line's words
+        warnings.simplefilter("ignore", MissingIntrinsicsWarning)
+        rec = _open(args, args.recording, required=False)
     print(rec.summary())
+    if rec.intrinsics_assumed:
+        print(f"note: nothing says this recording's camera; the Kinect v1 default is shown. "
+              f"jaxhand track refuses it until --camera NAME or a camera.json says it "
+              f"(jaxhand camera {args.recording} --preset NAME)")  # fmt: skip
+    problem = depth_unit_problem(rec)
+    if problem:
+        print(f"note: {problem}")
+    return 0
+
+
+def _cmd_camera(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from jaxhand.io.intrinsics import intrinsics_text
+
+    values = (args.fx, args.fy, args.cx, args.cy, args.depth_unit)
+    if args.preset is None and all(v is None for v in values):
+        raise _Refused("say the camera: --preset NAME, or --fx --fy --cx --cy [--depth-unit]")
+    rec_path = Path(args.recording)
+    if args.out is None:
+        if not rec_path.is_dir():
+            raise _Refused(f"{rec_path}: not a folder: say where to write with --out FILE.json")
+        out = rec_path / "camera.json"
+    else:
+        out = Path(args.out)
+    if out.is_dir():
+        raise _Refused(f"{out}: is a folder: --out wants a file such as {out}/camera.json")
+    if out.exists() and not args.overwrite:
+        raise _Refused(f"{out}: exists: --overwrite replaces it")
+    args.camera = args.preset
+    rec = _open(args, rec_path)
+    rec.close()
+    intr = rec.source_intrinsics
+    out.parent.mkdir(parents=True, exist_ok=True)
+    intr.save(out)
+    print(f"wrote {out}: {intr.width}x{intr.height}, {intrinsics_text(intr)}, depth unit "
+          f"{intr.depth_unit_mm:g} mm ({rec.intrinsics_source})")  # fmt: skip
     return 0
 
 
@@ -23,6 +131,10 @@ SYNTH_MOTIONS = ("abduction", "flex", "reach", "fast", "cross", "counting", "spr
 """``jaxhand.synth.motions.MOTIONS``, written out so that ``--help`` needs no JAX import (a test
 keeps the two equal)."""
 """The motions of ``jaxhand.synth.MOTIONS`` (listed here so that ``--help`` imports nothing)."""
+
+
+_REC_HELP = ("recording: a folder (native, numbered PNGs, TUM, NYU, one sub-folder per frame) or "
+             "a .npz, .bag or .mkv file")  # fmt: skip
 
 
 def _cmd_synth(args: argparse.Namespace) -> int:
@@ -35,9 +147,12 @@ def _cmd_synth(args: argparse.Namespace) -> int:
         out = make_recording(args.motion, args.out, frames=args.frames, seed=args.seed,
                              hand_scale=args.hand_scale, overwrite=args.overwrite,
                              first=args.first)  # fmt: skip
-    except FileExistsError as e:
-        print(f"jaxhand synth: error: {e}", file=sys.stderr)
-        return 2
+    except FileExistsError:
+        from pathlib import Path
+
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise _Refused(f"{args.out}: is a file, not a folder: choose another --out") from None
+        raise _Refused(f"{args.out}: already holds a recording: --overwrite replaces it") from None
     n = len(list((out / "depth").glob("*.png")))
     dt = time.perf_counter() - t0
     print(
@@ -63,10 +178,13 @@ def _tracker_config(args: argparse.Namespace):
     if args.hypotheses:
         try:
             d, t, p = (int(x) for x in args.hypotheses.split(","))
-        except ValueError as e:
-            raise ValueError(
-                f"--hypotheses wants D,T,P (e.g. 20,5,81), got {args.hypotheses!r}"
-            ) from e
+            if min(d, t, p) < 1:
+                raise ValueError
+        except ValueError:
+            raise _Refused(
+                f"--hypotheses wants three whole numbers D,T,P of at least 1 (e.g. 20,5,81), "
+                f"got {args.hypotheses!r}"
+            ) from None
         config = TrackerConfig.with_hypotheses(d, t, p, thesis=thesis)
     else:
         config = TrackerConfig.thesis() if thesis else TrackerConfig()
@@ -84,16 +202,17 @@ def _tracker_config(args: argparse.Namespace):
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
-    from jaxhand.run import track_recording
+    from jaxhand.io.plausible import depth_unit_problem
+    from jaxhand.run import health_line, track_recording
 
-    run = track_recording(
-        args.recording,
-        args.out,
-        config=_tracker_config(args),
-        resume=args.resume,
-        stop=args.frames,
-        progress=not args.quiet,
-    )
+    config = _tracker_config(args)
+    rec = _open(args, args.recording, on_error="skip" if args.skip_bad_frames else "raise")
+    problem = depth_unit_problem(rec)
+    if problem:
+        raise _Refused(problem)
+    run = track_recording(rec, args.out, config=config, resume=args.resume, stop=args.frames,
+                          progress=not args.quiet, hand=args.hand,
+                          overwrite=args.overwrite)  # fmt: skip
     t = run["timings"]
     print(
         f"tracked {run['frames_done']}/{run['n_frames']} frames of {args.recording} -> {args.out}"
@@ -102,6 +221,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
         print(f"  host {t['host_s_per_frame']:.3f} s/frame, device {t['device_s_per_frame']:.3f} "
               f"s/frame (steady state; first frame incl. compilation "
               f"{t['first_frame_device_s']:.1f} s)")  # fmt: skip
+    print(health_line(run["health"]))
     return 0
 
 
@@ -118,7 +238,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"1/3 synthesising the first {args.frames} frames of a 'reach' recording -> {rec}")
     make_recording("reach", rec, first=args.frames, seed=args.seed, overwrite=True)
     print(f"2/3 tracking it at {args.hypotheses} hypotheses per part -> {res}")
-    track_recording(rec, res, config=_tracker_config(args), progress=not args.quiet)
+    track_recording(rec, res, config=_tracker_config(args), progress=not args.quiet,
+                    overwrite=True)  # fmt: skip
     print("3/3 evaluating against the ground truth")
     report = evaluate.evaluate_dirs(res, rec)
     print(evaluate.format_report(report))
@@ -132,7 +253,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     written = render_results(args.result, args.recording, every=args.every,
                              view3d_every=args.view3d_every, video=args.video,
-                             progress=not args.quiet)  # fmt: skip
+                             progress=not args.quiet,
+                             intrinsics=_camera_spec(args, required=False))  # fmt: skip
     print(f"wrote {len(written['overlay'])} overlays, {len(written['view3d'])} 3D views and "
           f"{written['outlier_share']} under {args.result}/render")  # fmt: skip
     return 0
@@ -160,7 +282,7 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
     )
     p.add_argument(
         "--predict",
-        type=float,
+        type=_number(0.0, 1.0),
         nargs="?",
         const=1.0,
         default=None,
@@ -170,7 +292,7 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
     )
     p.add_argument(
         "--self-occlusion",
-        type=float,
+        type=_number(0.0),
         nargs="?",
         const=5.0,
         default=None,
@@ -181,6 +303,44 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_camera_options(
+    p: argparse.ArgumentParser, *, fps: bool = True, camera: bool = True
+) -> None:
+    g = p.add_argument_group(
+        "camera", "what the recording's camera is, where it does not say (or says wrongly)"
+    )
+    if camera:
+        g.add_argument(
+            "--camera",
+            metavar="NAME|FILE",
+            default=None,
+            help="a preset (kinect_v1, kinect_v2, d415, d435, sr300, sr305, azure_nfov, "
+            "azure_wfov, femto) or a camera.json; replaces the recording's own",
+        )
+    for name in ("fx", "fy", "cx", "cy"):
+        g.add_argument(
+            f"--{name}",
+            type=float,
+            default=None,
+            metavar="PX",
+            help=f"{name} in pixels (overrides the camera's)",
+        )
+    g.add_argument(
+        "--depth-unit",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="millimetres per depth count in the files (0.125 for an SR305)",
+    )
+    if fps:
+        g.add_argument(
+            "--fps",
+            type=_number(0.0, strict=True),
+            default=None,
+            help="frame rate for a recording without timestamps (default 30)",
+        )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from jaxhand import __version__
 
@@ -189,28 +349,42 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     info = sub.add_parser("info", help="print a recording's summary (format, frames, camera)")
-    info.add_argument("recording", help="recording folder, TUM/NYU folder or .npz file")
+    info.add_argument("recording", help=_REC_HELP)
+    _add_camera_options(info)
     info.set_defaults(func=_cmd_info)
+
+    cam = sub.add_parser("camera", help="write a recording's camera.json from a preset and values")
+    cam.add_argument("recording", help=_REC_HELP)
+    cam.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME|FILE",
+        help="the camera: a preset (see jaxhand info --help) or a camera.json",
+    )
+    _add_camera_options(cam, fps=False, camera=False)
+    cam.add_argument("--out", default=None, help="file to write (default REC/camera.json)")
+    cam.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    cam.set_defaults(func=_cmd_camera)
 
     synth = sub.add_parser("synth", help="generate a synthetic RGB-D recording with ground truth")
     synth.add_argument("motion", choices=SYNTH_MOTIONS, help="the movement")
     synth.add_argument("--out", required=True, help="recording folder to write")
     synth.add_argument(
         "--frames",
-        type=int,
+        type=_positive_int,
         default=None,
         help="number of frames at 30 fps (default: the motion's own length)",
     )
     synth.add_argument(
         "--first",
-        type=int,
+        type=_positive_int,
         default=None,
         help="write only the first K frames (the movement at its own speed, cut short)",
     )
-    synth.add_argument("--seed", type=int, default=0, help="random seed (same seed, same bytes)")
+    synth.add_argument("--seed", type=_count, default=0, help="random seed (same seed, same bytes)")
     synth.add_argument(
         "--hand-scale",
-        type=float,
+        type=_number(0.0, strict=True),
         default=None,
         help="hand length / 185 mm (default: drawn from the seed, 0.88-1.12)",
     )
@@ -226,38 +400,88 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=_cmd_evaluate)
 
     tr = sub.add_parser("track", help="track the hand through a recording into a result folder")
-    tr.add_argument("recording", help="recording folder (with init.json), TUM/NYU folder or .npz")
+    tr.add_argument("recording", help=_REC_HELP + " (with init.json)")
     tr.add_argument("--out", required=True, help="result folder to write")
-    tr.add_argument("--resume", action="store_true", help="continue after the last frame written")
-    tr.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    tr.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue after the last frame written (also to more --frames)",
+    )
+    tr.add_argument(
+        "--overwrite", action="store_true", help="replace an existing result (its pictures too)"
+    )
+    tr.add_argument(
+        "--frames", type=_positive_int, default=None, help="track only the first N frames"
+    )
+    tr.add_argument(
+        "--hand",
+        choices=("left", "right"),
+        default=None,
+        help="which hand (default: init.json's 'hand', else told by its keypoints)",
+    )
+    tr.add_argument(
+        "--skip-bad-frames",
+        action="store_true",
+        help="track past unreadable frames (flagged in quality.csv, pose kept)",
+    )
     _add_tracking_options(tr, None)
+    _add_camera_options(tr)
     tr.set_defaults(func=_cmd_track)
 
     demo = sub.add_parser("demo", help="synthesise a short reach recording, track and score it")
     demo.add_argument("--out", default="jaxhand-demo", help="folder for recording and results")
-    demo.add_argument("--frames", type=int, default=30, help="frames of the recording")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the synthetic recording")
+    demo.add_argument("--frames", type=_positive_int, default=30, help="frames of the recording")
+    demo.add_argument("--seed", type=_count, default=0, help="seed of the synthetic recording")
     _add_tracking_options(demo, "8,3,27")
     demo.set_defaults(func=_cmd_demo)
 
     rd = sub.add_parser("render", help="pictures of a result: overlays, 3D views, Fig. 3.1 plot")
     rd.add_argument("result", help="result folder written by jaxhand track")
     rd.add_argument("--recording", default=None, help="recording (default: the one in run.json)")
-    rd.add_argument("--every", type=int, default=1, help="overlay every K-th frame")
-    rd.add_argument("--view3d-every", type=int, default=10, help="3D view every K-th frame")
+    rd.add_argument("--every", type=_positive_int, default=1, help="overlay every K-th frame")
+    rd.add_argument(
+        "--view3d-every", type=_count, default=10, help="3D view every K-th frame (0: none)"
+    )
     rd.add_argument("--video", action="store_true", help="also an MP4 (needs the video extra)")
     rd.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_camera_options(rd)
     rd.set_defaults(func=_cmd_render)
     return p
 
 
+def _message(e: BaseException) -> str:
+    """An error as one line for the command line: an OS error as 'file: what' (no errno)."""
+    if isinstance(e, OSError) and e.strerror:
+        where = e.filename if e.filename is not None else ""
+        text = f"{where}: {e.strerror.lower()}" if where else e.strerror.lower()
+    else:
+        text = str(e) or type(e).__name__
+    return " ".join(text.split())
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (OSError, ValueError) as e:  # bad input: a clear message, no traceback
-        print(f"jaxhand {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    prefix = f"jaxhand {args.command}"
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{prefix}: warning: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        from jaxhand.io.errors import RecordingWarning
+
+        warnings.simplefilter("default", RecordingWarning)  # once each, one line
+        warnings.showwarning = show
+        try:
+            return int(args.func(args) or 0)
+        except (OSError, ValueError) as e:  # bad input: a clear message, no traceback
+            print(f"{prefix}: error: {_message(e)}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            again = " (--resume continues it)" if args.command == "track" else ""
+            print(f"\n{prefix}: interrupted; the work done is kept{again}", file=sys.stderr)
+            return 130
 
 
 if __name__ == "__main__":

@@ -368,7 +368,8 @@ def run_health(quality_csv) -> dict:
 def health_line(health: dict) -> str:
     """One line of :func:`run_health`, as ``jaxhand track`` prints it at the end."""
     h = health
-    parts = [f"{h['frames']} frames tracked", f"{h['low_quality']} low quality"]
+    frames = f"{h['frames']} frame{'s' if h['frames'] != 1 else ''}"
+    parts = [f"{frames} tracked", f"{h['low_quality']} low quality"]
     parts.append(f"{h['no_data']} without data")
     if h.get("unreadable"):
         parts.append(f"{h['unreadable']} unreadable (skipped)")

@@ -1,0 +1,268 @@
+"""A new user's command line: every refusal one line that names the flag or file that fixes it,
+bad frames survived, runs extended and overwritten, pictures rendered from anywhere.
+
+Tracking is kept to 1-3 frames of one short synthetic recording at a small setting of the
+thesis's configuration, compiled once for the whole file (and not the setting
+tests/test_tracker.py compiles: its test that the first frame compiles would see none).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from jaxhand.cli import main
+from jaxhand.synth import make_recording
+
+FAST = ["--thesis", "--hypotheses", "4,2,9", "--quiet"]
+PYTHON_TALK = ("Tracker.", "HandState", "overwrite=True", "Errno", "Traceback", ">= 1",
+               "negative dimensions", "state_from_keypoints", "numpy")  # fmt: skip
+
+
+def one_line_error(capsys, *needles: str) -> str:
+    """The command's stderr: one line, in the command line's words, holding ``needles``."""
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    assert "error:" in err, err
+    for n in needles:
+        assert n in err, err
+    for word in PYTHON_TALK:
+        assert word not in err, err
+    return err
+
+
+@pytest.fixture(scope="module")
+def rec(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "abduction"
+    make_recording("abduction", path, first=3, seed=1)
+    return path
+
+
+@pytest.fixture(scope="module")
+def trial(rec, tmp_path_factory):
+    """A trial run over the first 2 frames."""
+    out = tmp_path_factory.mktemp("trial") / "res"
+    assert main(["track", str(rec), "--out", str(out), "--frames", "2", *FAST]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def full(rec, tmp_path_factory):
+    out = tmp_path_factory.mktemp("full") / "res"
+    assert main(["track", str(rec), "--out", str(out), *FAST]) == 0
+    return out
+
+
+def _result_files(out):
+    names = ["angles.csv", "keypoints.csv", "arm.csv", "ball.csv", "keypoints.npy"]
+    data = {n: (out / n).read_bytes() for n in names}
+    z = np.load(out / "parts.npz")
+    data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
+    q = (out / "quality.csv").read_text().splitlines()
+    cols = q[0].split(",")
+    keep = [i for i, c in enumerate(cols) if c not in ("host_ms", "device_ms")]
+    data["quality"] = [[row.split(",")[i] for i in keep] for row in q]
+    return data
+
+
+def test_a_run_ends_with_its_health_and_stores_absolute_paths(trial, rec, tmp_path, capsys):
+    run = json.loads((trial / "run.json").read_text())
+    assert run["recording"] == str(rec.resolve()) and run["recording_frames"] == 3
+    assert run["handedness"] == "right" and run["hand_source"] == "init.json's keypoints"
+    assert run["camera"]["fx"] == 525.0 and run["camera_source"] == "camera.json"
+    h = run["health"]
+    assert h["frames"] == 2 and h["lost_from"] is None and h["no_data"] == 0
+    quality = (trial / "quality.csv").read_text().splitlines()
+    assert quality[0].endswith(",frame_flags") and len(quality) == 3
+    # the line jaxhand track prints at the end
+    from jaxhand.run import health_line
+
+    assert health_line(h).startswith("health: 2 frames tracked, ")
+
+
+def test_health_finds_where_the_hand_was_lost(tmp_path):
+    from jaxhand.run import health_line, run_health
+
+    rows = ["frame,low_quality,no_data,frame_flags"]
+    lows = [0, 1, 0, 1, 1, 1, 1, 1, 1, 0]  # lost from frame 13: five low frames in a row
+    rows += [f"{10 + i},{q},{int(i == 4)},{'unreadable' if i == 4 else ''}"
+             for i, q in enumerate(lows)]  # fmt: skip
+    (tmp_path / "quality.csv").write_text("\n".join(rows) + "\n")
+    h = run_health(tmp_path / "quality.csv")
+    assert h == {"frames": 10, "low_quality": 7, "no_data": 1, "unreadable": 1, "lost_from": 13}
+    line = health_line(h)
+    assert "7 low quality" in line and "1 unreadable" in line
+    assert "hand probably lost from frame 13" in line
+
+
+def test_resume_extends_a_trial_run_to_the_whole_recording(trial, full, rec, tmp_path, capsys):
+    out = tmp_path / "res"
+    shutil.copytree(trial, out)
+    assert main(["track", str(rec), "--out", str(out), "--resume", *FAST]) == 0
+    assert "tracked 3/3 frames" in capsys.readouterr().out
+    assert _result_files(out) == _result_files(full)
+    assert json.loads((out / "run.json").read_text())["health"]["frames"] == 3
+
+
+def test_an_existing_result_is_refused_unless_overwritten(trial, rec, tmp_path, capsys):
+    out = tmp_path / "res"
+    shutil.copytree(trial, out)
+    (out / "render").mkdir()
+    (out / "render" / "overlay_000001.png").write_bytes(b"stale")
+    before = (out / "keypoints.csv").read_bytes()
+    assert main(["track", str(rec), "--out", str(out), *FAST]) == 2
+    one_line_error(capsys, "already holds a result", "--resume", "--overwrite")
+    assert (out / "keypoints.csv").read_bytes() == before  # untouched
+    assert main(["track", str(rec), "--out", str(out), "--overwrite", "--frames", "1", *FAST]) == 0
+    assert not (out / "render").exists()
+    assert json.loads((out / "run.json").read_text())["frames_done"] == 1
+
+
+def test_resume_refuses_another_hand_or_recording(trial, rec, tmp_path, capsys):
+    out = tmp_path / "res"
+    shutil.copytree(trial, out)
+    assert main(["track", str(rec), "--out", str(out), "--resume", "--hand", "left", *FAST]) == 2
+    one_line_error(capsys, "tracked the right hand", "--hand right", "--overwrite")
+    other = tmp_path / "other"
+    shutil.copytree(rec, other)
+    assert main(["track", str(other), "--out", str(out), "--resume", *FAST]) == 2
+    one_line_error(capsys, "is a run on", "resume it with that recording, or --overwrite")
+
+
+def test_a_truncated_frame_stops_the_run_or_is_skipped(rec, tmp_path, capsys):
+    bad = tmp_path / "rec"
+    shutil.copytree(rec, bad)
+    png = bad / "depth" / "000001.png"
+    png.write_bytes(png.read_bytes()[:100])
+    # skin training reads the first frames: the run stops before any tracking
+    assert main(["track", str(bad), "--out", str(tmp_path / "a"), *FAST]) == 2
+    one_line_error(capsys, "000001.png", "unreadable image")
+    out = tmp_path / "b"
+    assert main(["track", str(bad), "--out", str(out), "--skip-bad-frames", *FAST]) == 0
+    captured = capsys.readouterr()
+    assert "warning:" in captured.err and "000001.png" in captured.err
+    assert "1 unreadable (skipped)" in captured.out
+    rows = (out / "quality.csv").read_text().splitlines()
+    cols = rows[0].split(",")
+    second = dict(zip(cols, rows[2].split(","), strict=True))
+    assert second["no_data"] == "1" and second["low_quality"] == "1"
+    assert second["frame_flags"] == "unreadable"
+    kp = np.load(out / "keypoints.npy")
+    np.testing.assert_array_equal(kp[1], kp[0])  # the pose kept (no motion model: --thesis)
+    assert np.isfinite(kp[2]).all()
+
+
+def test_the_number_of_frames_must_be_positive(rec, tmp_path, capsys):
+    for bad in ("0", "-2", "two"):
+        with pytest.raises(SystemExit) as e:
+            main(["track", str(rec), "--out", str(tmp_path / "r"), "--frames", bad])
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert "--frames" in err and ("at least 1" in err or "whole number" in err)
+    with pytest.raises(SystemExit):
+        main(["synth", "reach", "--out", str(tmp_path / "s"), "--first", "0"])
+    assert "--first: must be at least 1" in capsys.readouterr().err
+    odd = [
+        (["--predict", "2"], "--predict: must be 0 to 1"),
+        (["--fps", "0"], "--fps: must be more than 0"),
+        (["--self-occlusion", "-1"], "--self-occlusion: must be 0 or more"),
+    ]
+    for flags, said in odd:
+        with pytest.raises(SystemExit):
+            main(["track", str(rec), "--out", str(tmp_path / "r"), *flags])
+        assert said in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["synth", "reach", "--out", str(tmp_path / "s"), "--seed", "-1"])
+    assert "--seed: must be 0 or more" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "s").exists()
+    assert main(["track", str(rec), "--out", str(tmp_path / "r"), "--hypotheses", "4,0,9"]) == 2
+    one_line_error(capsys, "--hypotheses wants three whole numbers")
+
+
+def test_out_must_be_a_result_folder(rec, tmp_path, capsys):
+    file = tmp_path / "notes.txt"
+    file.write_text("mine")
+    assert main(["track", str(rec), "--out", str(file), *FAST]) == 2
+    one_line_error(capsys, "is a file, not a result folder", "--out")
+    assert main(["track", str(rec), "--out", str(rec), *FAST]) == 2  # the recording itself
+    one_line_error(capsys, "not a result folder of jaxhand track", "choose a new or empty --out")
+    assert main(["synth", "reach", "--out", str(file), "--first", "1"]) == 2
+    one_line_error(capsys, "is a file, not a folder", "--out")
+    assert main(["synth", "abduction", "--out", str(rec), "--first", "1"]) == 2
+    one_line_error(capsys, "already holds a recording: --overwrite replaces it")
+    assert file.read_text() == "mine"
+
+
+def test_no_init_json_is_one_line_without_python(rec, tmp_path, capsys):
+    bare = tmp_path / "rec"
+    shutil.copytree(rec, bare)
+    (bare / "init.json").unlink()
+    assert main(["track", str(bare), "--out", str(tmp_path / "r"), *FAST]) == 2
+    one_line_error(capsys, "no init.json", "21 keypoints")
+    assert not (tmp_path / "r").exists()
+
+
+def test_render_from_anywhere_and_its_errors(full, rec, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "res"
+    shutil.copytree(full, out)
+    (out / "render").mkdir()
+    (out / "render" / "overlay_000009.png").write_bytes(b"stale")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["render", str(out), "--every", "2", "--view3d-every", "0", "--quiet"]) == 0
+    assert sorted(p.name for p in (out / "render").iterdir()) == [
+        "outlier_share.png", "overlay_000000.png", "overlay_000002.png"]  # fmt: skip
+    # a run.json of before (a relative recording path) points at --recording
+    run = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**run, "recording": "abduction"}))
+    assert main(["render", str(out), "--quiet"]) == 2
+    one_line_error(capsys, "is not found from here", "--recording REC")
+    args = ["render", str(out), "--recording", str(rec), "--every", "3", "--view3d-every", "0"]
+    assert main([*args, "--quiet"]) == 0
+    assert main(["render", str(tmp_path / "missing"), "--quiet"]) == 2
+    one_line_error(capsys, "missing: no such folder", "jaxhand track")
+    assert main(["render", str(elsewhere), "--quiet"]) == 2
+    one_line_error(capsys, "no run.json", "jaxhand track")
+
+
+def test_the_hand_comes_from_the_flag_init_json_or_its_keypoints(rec, tmp_path):
+    from jaxhand.io import open_recording
+    from jaxhand.run import choose_hand
+
+    r = open_recording(rec)
+    assert choose_hand(r) == ("right", "init.json's keypoints")
+    assert choose_hand(r, "left") == ("left", "given")
+    mirrored = tmp_path / "mirrored"
+    shutil.copytree(rec, mirrored)
+    init = json.loads((rec / "init.json").read_text())
+    kp = np.asarray(init["keypoints_mm"]) * [-1.0, 1.0, 1.0]
+    (mirrored / "init.json").write_text(json.dumps({**init, "keypoints_mm": kp.tolist()}))
+    assert choose_hand(open_recording(mirrored)) == ("left", "init.json's keypoints")
+    (mirrored / "init.json").write_text(json.dumps({**init, "hand": "left"}))
+    assert choose_hand(open_recording(mirrored)) == ("left", "init.json")
+
+
+def test_the_hand_reaches_the_tracker(rec, tmp_path, monkeypatch):
+    """``--hand left`` builds the tracker with a left hand's shape (stopped before the fit, so
+    that nothing compiles for it here)."""
+    import jaxhand.run as run_module
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    class Probe(run_module.Tracker):
+        def prepare(self, recording, **kw):
+            seen["shape"] = self.shape
+            raise Stop
+
+    monkeypatch.setattr(run_module, "Tracker", Probe)
+    with pytest.raises(Stop):
+        main(["track", str(rec), "--out", str(tmp_path / "r"), "--hand", "left", *FAST])
+    assert seen["shape"].handedness == "left" and seen["shape"].side == -1.0
+    assert not (tmp_path / "r").exists()
