@@ -526,6 +526,9 @@ def test_bag_and_mkv_need_their_extra(tmp_path, monkeypatch, suffix, extra):
     p = tmp_path / f"rec{suffix}"
     p.write_bytes(b"")
     assert detect_format(p) == (suffix[1:], p)
+    if suffix == ".bag":  # the ROS 2 bag of librealsense >= 2.57
+        (tmp_path / "rec.db3").write_bytes(b"")
+        assert detect_format(tmp_path / "rec.db3")[0] == "bag"
     module = {".bag": "jaxhand.io.bag", ".mkv": "jaxhand.io.mkv"}[suffix]
     monkeypatch.setitem(sys.modules, module, None)  # as if absent
     with pytest.raises(RecordingError, match=rf"pip install 'jaxhand\[{extra}\]'"):

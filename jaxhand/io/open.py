@@ -7,7 +7,7 @@ Layouts (:data:`FORMATS`) and their readers:
 - ``nyu``: :mod:`jaxhand.io.nyu` (``depth_<cam>_<7 digits>.png``)
 - ``npz``: :mod:`jaxhand.io.npz` (one ``.npz`` file)
 - ``perframe``: :mod:`jaxhand.io.perframe` (one sub-folder per frame: ``1/depth.png``, ...)
-- ``bag``: :mod:`jaxhand.io.bag` (a RealSense ``.bag``; the ``realsense`` extra)
+- ``bag``: :mod:`jaxhand.io.bag` (a RealSense ``.bag`` or ``.db3``; the ``realsense`` extra)
 - ``mkv``: :mod:`jaxhand.io.mkv` (an Azure Kinect / Orbbec Femto ``.mkv``; the ``azure`` extra)
 
 A new layout is one more reader module, one more entry in :data:`FORMATS`, a test in
@@ -61,8 +61,10 @@ def detect_format(path: str | os.PathLike) -> tuple[str, Path]:
         suffix = p.suffix.lower()
         if suffix == ".npz":
             return "npz", p
-        if suffix in (".bag", ".mkv"):
-            return suffix[1:], p
+        if suffix in (".bag", ".db3"):  # .db3: the ROS 2 bag librealsense >= 2.57 records
+            return "bag", p
+        if suffix == ".mkv":
+            return "mkv", p
         if NYU_NAME_RE.match(p.name):
             return "nyu", p
         raise RecordingError(f"{p}: unknown recording file; {_LOOKED_FOR}")
