@@ -154,7 +154,7 @@ def _check_out(out: Path, *, resume: bool, overwrite: bool) -> list[str]:
     present = sorted(e.name for e in os.scandir(out))
     if not present:
         return []
-    ours = set(present) <= set(RESULT_FILES)
+    ours = all(_ours(name) for name in present)
     if not ours or not (resume or (out / "run.json").exists()):
         raise ValueError(
             f"{out}: not empty and not a result folder of jaxhand track (it holds "
@@ -170,6 +170,13 @@ def _check_out(out: Path, *, resume: bool, overwrite: bool) -> list[str]:
     return present
 
 
+def _ours(name: str) -> bool:
+    """A name a result folder holds: one of RESULT_FILES, or the temporary file of one that
+    an interrupted write left (``run.json.tmp``, ``.parts_centre.tmp.npy``)."""
+    base = name.split(".tmp")[0]
+    return name in RESULT_FILES or base in RESULT_FILES or base + ".npy" in RESULT_FILES
+
+
 def _remove(out: Path, names: list[str]) -> None:
     for name in names:
         p = out / name
@@ -179,15 +186,24 @@ def _remove(out: Path, names: list[str]) -> None:
             p.unlink()
 
 
-def _check_resume(out: Path, rec, side: str) -> None:
-    """A run is resumed only on its own recording and hand."""
+def _previous_run(out: Path) -> dict:
+    """The run.json of a run to resume ({} when there is none)."""
     path = out / "run.json"
     if not path.exists():
-        return
+        return {}
     try:
         run = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{path}: not readable ({e}): --overwrite starts afresh") from e
+    if not isinstance(run, dict):
+        raise ValueError(f"{path}: not a run of jaxhand track: --overwrite starts afresh")
+    return run
+
+
+def _check_resume(out: Path, run: dict, rec, side: str) -> None:
+    """A run is resumed only on its own recording and hand."""
+    if not run:
+        return
     before = run.get("recording")
     if before and Path(before).is_absolute() and Path(before) != _absolute(rec.path):
         raise ValueError(
@@ -229,7 +245,8 @@ def track_recording(
     so that its state, and hence every later frame, is exactly as in an uninterrupted run), and
     a run over fewer frames (``stop``) is extended to ``stop`` (all frames without it). An
     existing result folder is refused unless ``resume`` or ``overwrite`` (which removes it,
-    pictures and all). ``hand`` "left" or "right" (default: :func:`choose_hand`).
+    pictures and all). ``hand`` "left" or "right" (default: the resumed run's, else
+    :func:`choose_hand`).
     ``on_error="skip"`` (for a path) tracks past unreadable frames: such a frame has no data,
     keeps the pose, and is flagged in quality.csv (``no_data``, ``frame_flags`` unreadable).
     Returns the run summary also written to ``run.json``, with its ``health``
@@ -246,9 +263,12 @@ def track_recording(
         rec = recording
     config = TrackerConfig() if config is None else config
     n = len(rec) if stop is None else min(int(stop), len(rec))
-    side, side_source = choose_hand(rec, hand)
-    if resume:
-        _check_resume(out, rec, side)
+    previous = _previous_run(out) if resume else {}
+    if hand is None and previous.get("handedness") in ("left", "right"):
+        side, side_source = previous["handedness"], previous.get("hand_source", "the run's")
+    else:
+        side, side_source = choose_hand(rec, hand)
+    _check_resume(out, previous, rec, side)
     tracker = Tracker(config, shape=H.HandShape.default(handedness=side))
     run_info = {
         "recording": str(_absolute(rec.path)),

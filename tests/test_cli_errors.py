@@ -112,12 +112,13 @@ def test_an_existing_result_is_refused_unless_overwritten(trial, rec, tmp_path, 
     shutil.copytree(trial, out)
     (out / "render").mkdir()
     (out / "render" / "overlay_000001.png").write_bytes(b"stale")
+    (out / "run.json.tmp").write_text("{")  # left by a write cut short: still a result folder
     before = (out / "keypoints.csv").read_bytes()
     assert main(["track", str(rec), "--out", str(out), *FAST]) == 2
     one_line_error(capsys, "already holds a result", "--resume", "--overwrite")
     assert (out / "keypoints.csv").read_bytes() == before  # untouched
     assert main(["track", str(rec), "--out", str(out), "--overwrite", "--frames", "1", *FAST]) == 0
-    assert not (out / "render").exists()
+    assert not (out / "render").exists() and not (out / "run.json.tmp").exists()
     assert json.loads((out / "run.json").read_text())["frames_done"] == 1
 
 
