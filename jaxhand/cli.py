@@ -225,6 +225,46 @@ def _cmd_track(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_init(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from jaxhand import hand as H
+    from jaxhand import viz
+    from jaxhand.io.plausible import depth_unit_problem
+    from jaxhand.tracker import Tracker
+
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise _Refused(f"{out} exists: --overwrite replaces it")
+    rec = _open(args, args.recording)
+    problem = depth_unit_problem(rec)
+    if problem:
+        raise _Refused(problem)
+    hand = args.hand or "right"
+    tracker = Tracker(shape=H.HandShape.default(handedness=hand))
+    print(f"detecting the hand in the first frame of {args.recording} ...", file=sys.stderr)
+    start = tracker.detect_start(rec, either_hand=args.hand is None)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(start, indent=1) + "\n")
+    frame = rec[0]
+    tracker.shape = H.HandShape.default(handedness=start["hand"])
+    parts = tracker.state_from_keypoints(start["keypoints_mm"]).parts
+    image = frame.color if frame.color is not None else viz.depth_to_rgb(frame.depth_mm)
+    picture = viz.draw_hand(image, np.asarray(parts.centre), np.asarray(parts.rotation),
+                            tracker.shape, rec.intrinsics,
+                            keypoints=start["keypoints_mm"])  # fmt: skip
+    png = out.with_suffix(".png")
+    viz.save_png(png, picture)
+    d = start["detected"]
+    print(f"wrote {out} ({start['hand']} hand; {100 * d['outlier_share']:.0f} % of its "
+          f"{d['n_points']} pixels unexplained) and {png}: check the picture, then "
+          f"copy {out.name} beside the frames as init.json or track as it is")  # fmt: skip
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -400,7 +440,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=_cmd_evaluate)
 
     tr = sub.add_parser("track", help="track the hand through a recording into a result folder")
-    tr.add_argument("recording", help=_REC_HELP + " (with init.json)")
+    tr.add_argument(
+        "recording", help=_REC_HELP + " (with init.json, or the hand is detected: jaxhand init)"
+    )
     tr.add_argument("--out", required=True, help="result folder to write")
     tr.add_argument(
         "--resume",
@@ -427,6 +469,23 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tracking_options(tr, None)
     _add_camera_options(tr)
     tr.set_defaults(func=_cmd_track)
+
+    ini = sub.add_parser(
+        "init", help="detect the hand in a recording's first frame and write its init.json"
+    )
+    ini.add_argument("recording", help=_REC_HELP)
+    ini.add_argument(
+        "--out", required=True, help="init.json to write (a picture of it beside, as .png)"
+    )
+    ini.add_argument(
+        "--hand",
+        choices=("left", "right"),
+        default=None,
+        help="which hand (default: the better fit of both)",
+    )
+    ini.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    _add_camera_options(ini)
+    ini.set_defaults(func=_cmd_init)
 
     demo = sub.add_parser("demo", help="synthesise a short reach recording, track and score it")
     demo.add_argument("--out", default="jaxhand-demo", help="folder for recording and results")

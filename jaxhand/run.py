@@ -284,11 +284,22 @@ def track_recording(
         "versions": _versions(),
     }
     t_start = time.perf_counter()
-    # The start: init.json's keypoints, fitted. The one place a recording without init.json is
-    # refused (automatic initialisation, jaxhand.detect, takes this over).
+    # The start: init.json's keypoints, fitted; without init.json, the hand detected in the
+    # first frame (jaxhand.detect; a resumed run reuses the start it detected)
+    start_init = previous.get("start") if rec.init is None else None
+    if rec.init is None and start_init is None:
+        if progress:
+            print(f"{rec.path}: no init.json: detecting the hand in the first frame "
+                  "(jaxhand init writes the start, with a picture to check)",
+                  file=sys.stderr)  # fmt: skip
+        start_init = tracker.detect_start(rec, either_hand=side_source == "default")
+        if start_init["hand"] != side or side_source == "default":
+            side, side_source = start_init["hand"], "detected"
+            tracker.shape = H.HandShape.default(handedness=side)
+            run_info["hand_source"] = side_source
+    state = tracker.prepare(rec, init=start_init)
     if rec.init is None:
-        raise ValueError(NO_INIT.format(path=rec.path))
-    state = tracker.prepare(rec)
+        run_info["start"] = tracker.start
     t_prepared = time.perf_counter()
     _remove(out, stale)  # only now: a run refused above leaves the earlier result as it was
     writer = ResultWriter(out, n, quality_columns=QUALITY_FILE_COLUMNS, run=run_info,

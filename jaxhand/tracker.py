@@ -8,7 +8,8 @@
 ``Tracker.track(recording)`` yields one :class:`FrameResult` per frame; ``Tracker.step(state,
 frame)`` is the research entry (one frame from an explicit :class:`HandState`). The tracker is
 initialised from ``init.json``'s keypoints — a fit of the hand model, the subject's proportions
-included (``fit.fit_keypoints``) — or from an explicit state. All configuration is one frozen
+included (``fit.fit_keypoints``) —, from the hand detected in the first frame when there is no
+``init.json`` (``jaxhand.detect``), or from an explicit state. All configuration is one frozen
 :class:`TrackerConfig` whose defaults are the best configuration measured (the thesis's
 pipeline with our refinement and motion model); ``TrackerConfig.thesis()`` is the thesis's.
 """
@@ -170,6 +171,7 @@ class Tracker:
         self.intrinsics: Intrinsics | None = None
         self.ball = BallMemory(self.config.segment.ball)
         self.rest_twist: float | None = None
+        self.start: dict | None = None  # the init.json (given or detected) tracking began from
 
     # ------------------------------------------------------------------ initialisation
 
@@ -184,15 +186,50 @@ class Tracker:
         self.rest_twist = float(result.pose.angles[0, 2])
         return HandState.from_pose(result.pose, self.shape)
 
-    def prepare(self, recording, *, train_skin: bool = True) -> HandState:
-        """Set up the host segmentation for ``recording`` (its camera; the skin model trained on
-        its first frames, §2.8) and return the initial state from its ``init.json``."""
-        init = recording.init
-        if init is None:
+    def detect_start(self, recording, position: int = 0, *, either_hand: bool = False) -> dict:
+        """Detect the hand in frame ``position`` of ``recording`` (``jaxhand.detect``, with this
+        tracker's shape — or, with ``either_hand``, the default shape of both hands, the better
+        fit kept — and the motion of the frames that follow it as the cue to which candidate
+        is the moving hand): an ``init.json``-like dict (``frame``, ``keypoints_mm``,
+        ``hand``, ``detected`` with the detection's score and its parts), or ValueError when
+        no hand is found."""
+        from jaxhand.detect import detect
+        from jaxhand.detect.candidates import motion_map
+
+        frame = recording[position]
+        end = min(len(recording), position + self.config.detect_motion_frames)
+        ahead = np.unique(np.linspace(position, end - 1, min(10, end - position)).astype(int))
+        motion = motion_map(recording[int(i)].depth_mm for i in ahead) if len(ahead) > 1 else None
+        shape = None if either_hand else self.shape
+        found = detect(frame, recording.intrinsics, shape=shape, limits=self.limits,
+                       config=self.config.detect, segment=self.config.segment,
+                       motion=motion)  # fmt: skip
+        if found is None:
             raise ValueError(
-                f"{recording.path}: no init.json; give an initial state "
-                "(Tracker.state_from_keypoints or HandState) to track without one"
+                f"{recording.path}: no hand found in frame {frame.index}: give its 21 keypoints "
+                "in init.json (DESIGN.md), or start at another frame"
             )
+        return {
+            "frame": int(frame.index),
+            "keypoints_mm": np.asarray(found.keypoints, float).tolist(),
+            "hand": found.handedness,
+            "detected": {
+                "score": found.score,
+                "outlier_share": found.outlier_share,
+                "off_silhouette": found.off_silhouette,
+                "n_points": found.n_points,
+            },
+        }
+
+    def prepare(self, recording, *, train_skin: bool = True, init: dict | None = None) -> HandState:
+        """Set up the host segmentation for ``recording`` (its camera; the skin model trained on
+        its first frames, §2.8) and return the initial state: from ``init`` (an ``init.json``
+        dict) when given, else the recording's ``init.json``, else the detected hand
+        (:meth:`detect_start`; kept in :attr:`start`)."""
+        init = recording.init if init is None else init
+        if init is None:
+            init = self.detect_start(recording)
+        self.start = init
         state = self.state_from_keypoints(init["keypoints_mm"])
         self._new_segmenter(recording.intrinsics, init["keypoints_mm"])
         if train_skin and recording.has_color and self.config.skin_training_frames > 0:

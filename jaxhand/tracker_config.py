@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxhand.detect.detector import DetectConfig
 from jaxhand.hypotheses import HypothesisConfig
 from jaxhand.segment import SegmentConfig
 from jaxhand.step import StepConfig
@@ -35,6 +36,9 @@ class TrackerConfig:
     its third, so a prediction the data do not confirm is dropped instead of feeding itself;
     a frame without data keeps that pose and sets the velocity to zero; the velocity is capped
     at ``MAX_MOVE_MM`` per frame (3 m/s at 30 frames/s).
+    ``detect``: the detector that finds the start of a recording without ``init.json``
+    (``jaxhand.detect``), its cue to the moving hand taken from the first
+    ``detect_motion_frames`` frames (10 of them, evenly spaced).
     """
 
     step: StepConfig = StepConfig()
@@ -44,6 +48,8 @@ class TrackerConfig:
     low_quality_outlier_share: float = 0.5
     prediction: float = 1.0
     seed: int = 0
+    detect: DetectConfig = DetectConfig()
+    detect_motion_frames: int = 30
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.prediction <= 1.0:

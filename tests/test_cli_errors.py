@@ -197,13 +197,25 @@ def test_out_must_be_a_result_folder(rec, tmp_path, capsys):
     assert file.read_text() == "mine"
 
 
-def test_no_init_json_is_one_line_without_python(rec, tmp_path, capsys):
+def test_without_init_json_the_start_is_detected_and_tracked(rec, tmp_path, capsys):
     bare = tmp_path / "rec"
     shutil.copytree(rec, bare)
     (bare / "init.json").unlink()
-    assert main(["track", str(bare), "--out", str(tmp_path / "r"), *FAST]) == 2
-    one_line_error(capsys, "no init.json", "21 keypoints")
-    assert not (tmp_path / "r").exists()
+    out = tmp_path / "r"
+    assert main(["track", str(bare), "--out", str(out), *FAST]) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["hand_source"] == "detected" and run["start"]["detected"]["n_points"] > 0
+    assert np.load(out / "keypoints.npy").shape == (3, 21, 3)
+    # jaxhand init writes the same start, with its picture
+    capsys.readouterr()
+    init = tmp_path / "init.json"
+    assert main(["init", str(bare), "--out", str(init)]) == 0
+    assert init.with_suffix(".png").exists()
+    written = json.loads(init.read_text())
+    np.testing.assert_allclose(written["keypoints_mm"], run["start"]["keypoints_mm"], atol=1e-3)
+    capsys.readouterr()
+    assert main(["init", str(bare), "--out", str(init)]) == 2
+    one_line_error(capsys, "--overwrite")
 
 
 def test_render_from_anywhere_and_its_errors(full, rec, tmp_path, monkeypatch, capsys):
