@@ -201,9 +201,12 @@ def test_sr305_real_frames_with_the_preset_alone(tmp_path, capsys):
     r = open_recording(d, intrinsics=CameraSpec.parse("sr305"))
     assert r.intrinsics_source == "preset sr305" and depth_unit_problem(r) is None
     assert 300 < hand_depth_mm(r[0].depth_mm) < 800
-    assert main(["track", str(d), "--out", str(tmp_path / "res"), "--camera", "sr305"]) == 2
-    err = capsys.readouterr().err.strip()  # the camera and unit pass; the start is missing
-    assert err.count("\n") == 0 and "no init.json" in err
+    # the camera and unit pass; without init.json the start is detected, then tracked
+    out = tmp_path / "res"
+    fast = ["--frames", "2", "--thesis", "--hypotheses", "4,2,9", "--quiet"]
+    assert main(["track", str(d), "--out", str(out), "--camera", "sr305", *fast]) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["start"]["detected"]["n_points"] > 0 and run["camera_source"] == "preset sr305"
 
 
 def test_write_recording_round_trips_the_presets(tmp_path):
