@@ -99,12 +99,6 @@ QUALITY_FILE_COLUMNS = (*QUALITY_COLUMNS, "frame_flags")
 """quality.csv's columns: the tracker's, and the reader's flags of the frame (``unreadable``
 for a frame that could not be read and was skipped, ``missing_color``, ...)."""
 
-NO_INIT = (
-    "{path}: no init.json: tracking starts from the hand's 21 keypoints (mm) in its first "
-    'frame, written to init.json beside the frames ({{"frame": 0, "keypoints_mm": [[x, y, z] '
-    "x 21]}}, DESIGN.md)"
-)
-
 
 class _FlagsSeen:
     """The recording as the tracker reads it, remembering each frame's reader flags."""

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -87,7 +88,7 @@ _keypoints = jax.jit(H.keypoints)
 _forward = jax.jit(H.forward)
 
 
-def _starts(seg, cand: Candidate | None, shape: H.HandShape, intr: Intrinsics, cfg: DetectConfig):
+def _starts(seg, shape: H.HandShape, intr: Intrinsics, cfg: DetectConfig):
     """(wrists, rotations, angles) of every start on this segmentation (module doc)."""
     rows, cols = np.nonzero(seg.hand_mask)
     pts = backproject(cols, rows, seg.observation_depth[rows, cols], intr)
@@ -131,8 +132,6 @@ def _quality(parts, shape, pts, seg, intr: Intrinsics) -> tuple[float, float]:
     v = np.clip(np.round(uv[:, 1]).astype(int), 0, intr.height - 1)
     inside = np.isfinite(uv).all(axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] < intr.width)
     inside &= (uv[:, 1] >= 0) & (uv[:, 1] < intr.height)
-    import cv2
-
     mask = cv2.dilate(seg.region_mask.view(np.uint8), np.ones((5, 5), np.uint8)) > 0
     on = inside & mask[v, u]
     return outlier, float(1.0 - on.mean())
@@ -210,7 +209,7 @@ def detections(
         rows, cols = np.nonzero(seg.hand_mask)
         pts = backproject(cols, rows, depth[rows, cols], intr)
         for sh in shapes:
-            W, R, A = (jnp.asarray(x) for x in _starts(seg, cand, sh, intr, cfg))
+            W, R, A = (jnp.asarray(x) for x in _starts(seg, sh, intr, cfg))
             _, k = score_starts(W, R, A, res.observation, sh, limits, intr, objective)
             k = int(k)
             parts = _forward(H.KinematicPose(W[k], R[k], A[k]), sh)

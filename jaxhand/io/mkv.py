@@ -1,55 +1,16 @@
 """Azure Kinect / Orbbec Femto recordings (``.mkv``, the Azure Kinect SDK's layout) via PyAV.
 
-An optional extra: ``pip install 'jaxhand[azure]'`` (PyAV, the ``av`` package, which bundles
-FFmpeg). Without it, opening a recording raises ImportError saying what to install.
-
-The layout (Azure Kinect SDK, "Recording file format"; Orbbec's K4A wrapper for the Femto
-cameras writes the same):
-
-- depth: the video track named ``DEPTH`` (or tagged ``K4A_DEPTH_TRACK``), codec ``b16g``:
-  raw 16-bit greyscale, **big-endian** (FFmpeg's ``gray16be``), one count = 1 mm, 0 = no data.
-  (A 16-bit grey track in another codec, e.g. little-endian ``gray16le`` or FFV1, is decoded
-  the same way.) The ``IR`` track has the same codec and is never taken for depth.
-- timestamps: each depth packet's pts × time base (the SDK writes device time minus the file's
-  ``K4A_START_OFFSET_NS``), in seconds relative to the first depth frame; frames are numbered by
-  position. :attr:`MkvRecording.start_offset_ns` keeps the offset (device time = the packet's
-  time + the offset).
-- intrinsics: the ``calibration.json`` attachment (the device's raw calibration):
-  ``CalibrationInformation.Cameras[]``, the camera whose ``Location`` is
-  ``CALIBRATION_CameraLocationD0`` (else whose ``Purpose`` is ``CALIBRATION_CameraPurposeDepth``);
-  its ``Intrinsics.ModelParameters`` are ``[cx, cy, fx, fy, k1, k2, k3, k4, k5, k6, codx, cody,
-  p2, p1]`` for the full 1024×1024 sensor, *unitised and 0-cornered* (divided by the image size;
-  (0, 0) is the top-left corner of the top-left pixel). For the depth mode (the track's
-  ``K4A_DEPTH_MODE`` tag, else its image size) the SDK's mode-specific calibration is applied
-  (``transformation_get_mode_specific_camera_calibration``)::
-
-      fx = p[2] · Wb,   cx = p[0] · Wb − crop_x − 0.5,
-      fy = p[3] · Hb,   cy = p[1] · Hb − crop_y − 0.5
-
-  with (Wb, Hb, crop_x, crop_y → output size): NFOV_2X2BINNED (512, 512, 96, 90 → 320×288),
-  NFOV_UNBINNED (1024, 1024, 192, 180 → 640×576), WFOV_2X2BINNED (512, 512, 0, 0 → 512×512),
-  WFOV_UNBINNED and PASSIVE_IR (1024, 1024, 0, 0 → 1024×1024): pixel centres at integers, the
-  OpenCV convention jaxhand uses. The lens distortion (Brown–Conrady / rational, k1..k6, p1, p2)
-  is kept in :attr:`MkvRecording.distortion` but not applied: jaxhand's camera is pinhole, so
-  points far from the image centre are placed less accurately.
-  Without the attachment, the Azure Kinect NFOV default (:data:`jaxhand.camera.AZURE_KINECT_NFOV`)
-  is used with a :class:`~jaxhand.io.errors.MissingIntrinsicsWarning`.
-- colour: the ``COLOR`` track (MJPEG, NV12, YUY2 or BGRA) comes from a separate camera and is
-  not registered to depth in the file; registering it needs the colour camera's calibration and
-  distortion. It is not read: frames have no colour (:attr:`MkvRecording.has_color` is False,
-  :attr:`MkvRecording.color_track` says whether the file has one).
-
-Reading: opening demuxes the depth track once for its timestamps (no pixels are decoded).
-Frames are decoded on demand while moving forward through the file; asking for an earlier frame
-than the last one read reopens the file and skips forward (packets are skipped undecoded).
-Memory stays that of one frame.
-
-A whole-file problem (not a Matroska file, no depth track, a calibration that cannot be read)
-raises :class:`~jaxhand.io.errors.RecordingError` on opening; a frame that cannot be decoded
-follows ``on_error`` (``"skip"``: zero depth, flag ``unreadable``).
-
-:func:`write_mkv` writes this layout from arrays (and :func:`azure_calibration` the calibration
-JSON for given intrinsics), for tests and for converting other data.
+An optional extra: ``pip install 'jaxhand[azure]'`` (PyAV). Depth is the ``DEPTH`` track
+(``b16g``: 16-bit big-endian grey, 1 count = 1 mm, 0 = no data; never the ``IR`` track);
+timestamps are the depth packets' pts in seconds from the first depth frame; intrinsics come
+from the ``calibration.json`` attachment, converted for the track's depth mode as the SDK does
+(without it: ``jaxhand.camera.AZURE_KINECT_NFOV`` and a ``MissingIntrinsicsWarning``). Lens
+distortion is kept in :attr:`MkvRecording.distortion`, not applied (jaxhand's camera is
+pinhole); the ``COLOR`` track is not registered to depth and is not read. Frames are decoded on
+demand moving forward (going back reopens the file), so memory stays that of one frame. A bad
+file raises :class:`~jaxhand.io.errors.RecordingError`; a bad frame follows ``on_error``.
+:func:`write_mkv` (and :func:`azure_calibration`) write the layout, for tests and conversions.
+The conventions in full (calibration layout, mode table, byte order): ``docs/readers.md``.
 """
 
 from __future__ import annotations
