@@ -148,10 +148,11 @@ def cmd_hmodel(args) -> None:
 
 
 def cmd_synth(args) -> None:
+    from jaxhand.camera import project
     from jaxhand.io import open_recording
 
-    found = total = 0
-    errs = []
+    found = total = anyf = 0
+    errs, pxs = [], []
     for path in args.recordings:
         rec = open_recording(path)
         if not rec.has_color:
@@ -159,24 +160,31 @@ def cmd_synth(args) -> None:
             continue
         gt = rec.groundtruth_keypoints()
         idx = np.unique(np.linspace(0, len(rec) - 1, min(args.frames, len(rec))).astype(int))
-        n = 0
+        n = any_hand = 0
         for i in idx:
             f = rec[int(i)]
             total += 1
             hands = C.colour_landmarks(f.color, channels="auto", fx=rec.intrinsics.fx)
-            if not hands:
+            any_hand += bool(hands)
+            h = C._pick(hands, args.hand)
+            if h is None:
                 continue
             n += 1
-            h = hands[0]
             lifted = C.lift_landmarks(h.pixels, f.depth_mm, rec.intrinsics, h.relative_mm)
             if gt is not None:
                 e = np.linalg.norm(lifted.keypoints - gt[int(i)], axis=-1)
                 errs.append(float(np.nanmean(e)))
+                px = np.linalg.norm(h.pixels - project(gt[int(i)], rec.intrinsics), axis=-1)
+                pxs.append(float(np.median(px)))
         found += n
-        print(f"{path}: hand in {n} of {len(idx)} frames", flush=True)
-    print(f"synth: hand in {found} of {total} frames")
+        anyf += any_hand
+        print(f"{path}: the {args.hand} hand in {n} of {len(idx)} frames (any hand in "
+              f"{any_hand})", flush=True)  # fmt: skip
+    print(f"synth: the {args.hand} hand in {found} of {total} frames (any hand in {anyf})")
     if errs:
-        print(f"  lifted keypoint error vs truth: median {np.median(errs):.1f} mm over {len(errs)}")
+        print(f"  landmarks vs the truth's projection: median {np.median(pxs):.1f} px")
+        print(f"  lifted keypoints vs truth: mean per frame, median {np.median(errs):.1f} mm, "
+              f"max {np.max(errs):.1f} mm over {len(errs)} frames")  # fmt: skip
 
 
 def main(argv=None) -> None:
@@ -188,6 +196,7 @@ def main(argv=None) -> None:
     s = sub.add_parser("synth")
     s.add_argument("recordings", nargs="+")
     s.add_argument("--frames", type=int, default=10)
+    s.add_argument("--hand", default="right", help="the recording's tracked hand (synth: right)")
     args = p.parse_args(argv)
     {"hmodel": cmd_hmodel, "synth": cmd_synth}[args.cmd](args)
 

@@ -170,6 +170,11 @@ def test_hand_picks_that_hand(monkeypatch):
     s = C.colour_start(_plane_frame(), INTR, hand="right")
     assert s["hand"] == "right" and s["detected"]["mediapipe_hand"] == "right"
     assert s["detected"]["n_hands"] == 2
+    monkeypatch.setattr(C, "colour_landmarks", lambda *a_, **k: [a])  # surely the other hand
+    assert C.colour_keypoints(_plane_frame(), INTR, hand="right") is None
+    unsure = dataclasses.replace(a, score=0.55)  # an unsure label may be wrong: taken
+    monkeypatch.setattr(C, "colour_landmarks", lambda *a_, **k: [unsure])
+    assert C.colour_start(_plane_frame(), INTR, hand="right")["hand"] == "right"
 
 
 # ----------------------------------------------------------------------------- refusals

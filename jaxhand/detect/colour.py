@@ -49,7 +49,9 @@ Lifting (:func:`lift_landmarks`, plain NumPy):
 
 Handedness: MediaPipe's label (Tasks API) names the subject's hand in an unmirrored camera image
 (checked on the hmodel RealSense frames, a right hand: "Right" on all 11); ``mirrored=True``
-swaps it for selfie-style mirrored images. ``hand=`` picks that hand when MediaPipe finds two.
+swaps it for selfie-style mirrored images. ``hand=`` picks that hand when MediaPipe finds two,
+and refuses a hand surely labelled the other way (score ≥ ``SURE_LABEL``): pass the tracked
+hand, since a scene often shows both.
 
 Colour channels: ``channels="rgb"`` (the ``Frame`` contract); ``"bgr"`` for colour stored
 swapped (the hmodel frames' ``color.png`` is: a blue hand as read); ``"auto"`` (default) runs
@@ -84,6 +86,10 @@ __all__ = [
 ]
 
 ENV_MODEL = "JAXHAND_MEDIAPIPE_MODEL"
+SURE_LABEL = 0.8
+"""A handedness score from which ``hand=`` trusts MediaPipe's label: with ``hand`` given, a hand
+labelled the other way this surely is never taken (on jaxhand's synthetic reaches MediaPipe
+often finds the resting other hand first)."""
 INSTALL_HINT = "pip install jaxhand[mediapipe]"
 
 MEDIAPIPE_NAMES: tuple[str, ...] = (
@@ -433,7 +439,8 @@ def _pick(hands: list[ColourHand], hand: str | None) -> ColourHand | None:
         if hand not in ("right", "left"):
             raise ValueError(f"hand must be 'right', 'left' or None, got {hand!r}")
         same = [c for c in hands if c.handedness == hand]
-        return same[0] if same else hands[0]
+        unsure = [c for c in hands if not c.score >= SURE_LABEL]
+        return same[0] if same else unsure[0] if unsure else None
     return hands[0]
 
 
