@@ -56,6 +56,13 @@ __all__ = [
     "read_angles_csv",
     "evaluate_dirs",
     "format_report",
+    "NYU14_NAMES",
+    "NYU_COMPARED",
+    "nyu_compared",
+    "ours_compared",
+    "nyu_uvd_to_xyz",
+    "hmodel_keypoints",
+    "mean_error",
 ]
 
 GOOD_MM = 20.0
@@ -350,3 +357,90 @@ def format_report(report: dict) -> str:
     if "written_to" in report:
         lines += ["", f"written to {report['written_to']}"]
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- real frames
+#
+# NYU hand dataset (Tompson et al. 2014), the 14-joint protocol: joints 0, 3, 6, …, 32 of its 36,
+# in this order (checked on test frame 1: a right hand, palm to the camera, little finger on the
+# image's left). "mid" is the PIP joint (tip to mid 43–57 mm on frame 1: two phalanges, not
+# one), the thumb's "mid" its IP (25 mm from the tip) and "root" its MCP (where the thumb leaves
+# the palm's outline, 47 mm further); "palm left/right" are the two sides of the wrist (35 mm
+# apart on the wrist line) and "palm centre" a point in the palm.
+NYU14_NAMES = (
+    "pinky_tip", "pinky_mid", "ring_tip", "ring_mid", "middle_tip", "middle_mid",
+    "index_tip", "index_mid", "thumb_tip", "thumb_mid", "thumb_root",
+    "palm_left", "palm_right", "palm_centre",
+)  # fmt: skip
+NYU14_FROM_OURS = (20, 18, 16, 14, 12, 10, 8, 6, 4, 3, 2)
+"""Our keypoint compared with each of NYU's first 11 joints (tips, PIPs, thumb IP and MCP)."""
+NYU_COMPARED = (*NYU14_NAMES[:11], "wrist", "palm_centre")
+"""The 13 points compared: the 11 one-to-one, our wrist (the palm's proximal end, on the wrist
+line) against the midpoint of NYU's palm left and right, and our palm centre (the mean of the
+wrist and the four finger MCPs: the palm's middle, not an end of it) against NYU's palm
+centre. We have no point on either side of the wrist, so left and right enter only together."""
+
+
+def nyu_compared(nyu14) -> np.ndarray:
+    """(…, 13, 3) the points of NYU's 14 joints (…, 14, 3) that are compared (``NYU_COMPARED``)."""
+    j = np.asarray(nyu14, float)
+    return np.concatenate([j[..., :11, :], j[..., 11:13, :].mean(-2, keepdims=True),
+                           j[..., 13:14, :]], axis=-2)  # fmt: skip
+
+
+def ours_compared(kp21) -> np.ndarray:
+    """(…, 13, 3) the points of our keypoints (…, 21, 3) compared with NYU's (``NYU_COMPARED``)."""
+    k = np.asarray(kp21, float)
+    palm = k[..., [0, 5, 9, 13, 17], :].mean(-2, keepdims=True)
+    return np.concatenate([k[..., list(NYU14_FROM_OURS), :], k[..., :1, :], palm], axis=-2)
+
+
+def nyu_uvd_to_xyz(uvd, intr) -> np.ndarray:
+    """NYU's (u, v, d mm) labels (…, 3) -> camera-frame points (mm) through ``intr``."""
+    from jaxhand.camera import backproject
+
+    uvd = np.asarray(uvd, float)
+    return backproject(uvd[..., 0], uvd[..., 1], uvd[..., 2], intr)
+
+
+# hmodel sphere-mesh (Tkach et al. 2016, hmodel-mat's 38-sphere layout, read from its semantics and
+# checked on the andrii frames' blocks): per finger four spheres top (fingertip) → base (MCP),
+# little 0–3, ring 4–7, middle 8–11, index 12–15; thumb top 16, middle 17 (IP), bottom 18 (MCP),
+# base 19 (CMC) and an extra tip sphere 32; palm 20–27, membranes 28–31, 33; wrist (forearm stub)
+# 34, 35 (the side next to the palm), 36, 37.
+HMODEL_JOINTS = {1: 19, 2: 18, 3: 17, 5: 15, 6: 14, 7: 13, 9: 11, 10: 10, 11: 9,
+                 13: 7, 14: 6, 15: 5, 17: 3, 18: 2, 19: 1}  # fmt: skip
+"""Our joint keypoint -> the hmodel sphere whose centre it is (joints are sphere centres)."""
+HMODEL_TIPS = {4: (32, 16), 8: (12, 13), 12: (8, 9), 16: (4, 5), 20: (0, 1)}
+"""Our tip -> (tip sphere, the sphere before it): the tip is the tip sphere's far surface along
+the last segment, as ours is the distal end of the capped distal part."""
+HMODEL_WRIST = (34, 35)
+"""Our wrist (the palm's proximal end) -> the midpoint of the two wrist spheres next to the palm,
+where hmodel's forearm meets its palm."""
+
+
+def hmodel_keypoints(centres, radii, *, y_up: bool = True) -> np.ndarray:
+    """Our 21 keypoints (mm, our camera frame: y down) from a fitted hmodel sphere-mesh:
+    ``centres`` (38, 3) mm, ``radii`` (38,) mm, in hmodel's camera frame (``y_up``: y points up,
+    v = -y f / z + cy, as in its RealSense data). Mapping: ``HMODEL_JOINTS``, ``HMODEL_TIPS``,
+    ``HMODEL_WRIST``; a keypoint without a counterpart would be NaN (none is, for 38 spheres)."""
+    c = np.asarray(centres, float).reshape(-1, 3) * ([1.0, -1.0, 1.0] if y_up else 1.0)
+    r = np.asarray(radii, float).ravel()
+    if c.shape[0] < 38 or r.shape[0] < 38:
+        raise ValueError(f"hmodel needs 38 spheres, got {c.shape[0]} centres, {r.shape[0]} radii")
+    kp = np.full((21, 3), np.nan)
+    kp[0] = c[list(HMODEL_WRIST)].mean(0)
+    for k, s in HMODEL_JOINTS.items():
+        kp[k] = c[s]
+    for k, (s, before) in HMODEL_TIPS.items():
+        d = c[s] - c[before]
+        kp[k] = c[s] + r[s] * d / np.linalg.norm(d)
+    return kp
+
+
+def mean_error(pred, truth) -> float:
+    """Mean Euclidean distance (mm) between corresponding points (…, 3), over the pairs where
+    both are finite; NaN when none is (for the mapped real-frame joints above)."""
+    d = np.linalg.norm(np.asarray(pred, float) - np.asarray(truth, float), axis=-1)
+    d = d[np.isfinite(d)]
+    return float(d.mean()) if d.size else float("nan")
