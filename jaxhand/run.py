@@ -307,7 +307,8 @@ def track_recording(
         rotations = np.load(out / ".parts_rotation.npy", mmap_mode="r")
         palm = [np.asarray(state.parts.centre[0], np.float32)]  # palm before each position
         palm += [np.asarray(centres[i, 0], np.float32) for i in range(start)]
-        no_data = _read_quality(out / "quality.csv")["no_data"]
+        written = _read_quality(out / "quality.csv")
+        no_data = written["no_data"]
         velocity = [np.zeros(3, np.float32)] + [
             palm_velocity(palm[i], palm[i - 1], bool(no_data[i - 1])) for i in range(1, start + 1)
         ]
@@ -315,7 +316,9 @@ def track_recording(
         for position in range(start):  # the start pose each frame had (tracker.step): the
             move = np.float32(config.prediction) * velocity[position]  # previous one, predicted
             start_pose = H.PartPoses(np.asarray(previous.centre) + move, previous.rotation)
-            tracker.replay_segmentation(rec[position], start_pose.centre[0], start_pose)
+            row = {k: written[k][position] for k in ("fit_score", "no_data", "reinitialised")}
+            tracker.replay_segmentation(rec[position], start_pose.centre[0], start_pose, row,
+                                        palm=np.asarray(centres[position, 0]))  # fmt: skip
             previous = H.PartPoses(np.asarray(centres[position]), np.asarray(rotations[position]))
         centre, rotation = writer.last_parts()
         state = HandState.from_parts(H.PartPoses(centre, rotation), tracker.shape,
@@ -362,8 +365,9 @@ def track_recording(
 
 def run_health(quality_csv) -> dict:
     """How a run went, from its quality.csv: frames tracked, flagged low quality, without data
-    (``no_data``), unreadable (skipped), and ``lost_from``: the first frame of the first
-    :data:`LOST_RUN` consecutive low-quality frames (None if there is no such run)."""
+    (``no_data``), unreadable (skipped), flagged ``lost`` and ``reinitialised``
+    (``jaxhand.recovery``), and ``lost_from``: the first frame flagged lost (in a file without
+    that column: the first of :data:`LOST_RUN` consecutive low-quality frames), None if none."""
     path = Path(quality_csv)
     rows = []
     if path.exists():
@@ -375,17 +379,22 @@ def run_health(quality_csv) -> dict:
 
     low = [on(r, "low_quality") for r in rows]
     lost_from, run_len, first = None, 0, None
-    for r, bad in zip(rows, low, strict=True):
-        run_len = run_len + 1 if bad else 0
-        if run_len == 1:
-            first = int(r["frame"])
-        if run_len == LOST_RUN and lost_from is None:
-            lost_from = first
+    if rows and "lost" in rows[0]:
+        lost_from = next((int(r["frame"]) for r in rows if on(r, "lost")), None)
+    else:
+        for r, bad in zip(rows, low, strict=True):
+            run_len = run_len + 1 if bad else 0
+            if run_len == 1:
+                first = int(r["frame"])
+            if run_len == LOST_RUN and lost_from is None:
+                lost_from = first
     return {
         "frames": len(rows),
         "low_quality": int(sum(low)),
         "no_data": sum(on(r, "no_data") for r in rows),
         "unreadable": sum("unreadable" in (r.get("frame_flags") or "").split() for r in rows),
+        "lost": sum(on(r, "lost") for r in rows),
+        "reinitialised": sum(on(r, "reinitialised") for r in rows),
         "lost_from": lost_from,
     }
 
@@ -399,8 +408,13 @@ def health_line(health: dict) -> str:
     if h.get("unreadable"):
         parts.append(f"{h['unreadable']} unreadable (skipped)")
     lost = h.get("lost_from")
-    tail = (f"hand probably lost from frame {lost} ({LOST_RUN}+ low-quality frames in a row)"
-            if lost is not None else "hand not lost")  # fmt: skip
+    if lost is None:
+        tail = "hand not lost"
+    elif "lost" in h and h.get("lost"):
+        tail = (f"hand lost from frame {lost}, {h['lost']} frames flagged lost, "
+                f"{h['reinitialised']} re-initialisations")  # fmt: skip
+    else:
+        tail = f"hand probably lost from frame {lost} ({LOST_RUN}+ low-quality frames in a row)"
     return "health: " + ", ".join(parts) + "; " + tail
 
 
@@ -524,6 +538,8 @@ def _read_quality(path: Path) -> dict:
             [float(r["outlier_share"]) if r["outlier_share"] else np.nan for r in rows]
         ),
         "no_data": np.array([r["no_data"] not in ("", "0") for r in rows], bool),
+        "fit_score": np.array([float(r.get("fit_score") or "nan") for r in rows]),
+        "reinitialised": np.array([(r.get("reinitialised") or "0") != "0" for r in rows], bool),
     }
 
 

@@ -28,6 +28,8 @@ import numpy as np
 from jaxhand import evaluate, fit
 from jaxhand import hand as H
 from jaxhand.camera import Intrinsics, backproject
+from jaxhand.detect.detector import off_silhouette
+from jaxhand.recovery import LossMonitor
 from jaxhand.segment import Segmenter
 from jaxhand.segment.ball import BallMemory
 from jaxhand.step import device_step
@@ -76,6 +78,10 @@ QUALITY_COLUMNS = (
     "host_ms",
     "device_ms",
     "segment_flags",
+    "off_silhouette",
+    "fit_score",
+    "lost",
+    "reinitialised",
 )
 
 
@@ -172,6 +178,7 @@ class Tracker:
         self.ball = BallMemory(self.config.segment.ball)
         self.rest_twist: float | None = None
         self.start: dict | None = None  # the init.json (given or detected) tracking began from
+        self.monitor = LossMonitor(self.config.recovery)
 
     # ------------------------------------------------------------------ initialisation
 
@@ -241,6 +248,7 @@ class Tracker:
     def _new_segmenter(self, intrinsics: Intrinsics, init_keypoints=None) -> None:
         self.intrinsics = intrinsics
         self.ball = BallMemory(self.config.segment.ball)
+        self.monitor = LossMonitor(self.config.recovery)
         self.segmenter = Segmenter(
             intrinsics,
             config=self.config.segment,
@@ -252,14 +260,21 @@ class Tracker:
         self.segmenter.rng = np.random.default_rng([self.config.seed, int(frame.index)])
         return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float))
 
-    def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None):
+    def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None,
+                            quality: dict | None = None, palm=None):  # fmt: skip
         """Run only the host segmentation of an already tracked frame, to bring the segmenter's
         memory (table plane, arm) and the ball's to where an uninterrupted run has them (used by
         resume); ``previous`` the part poses the frame's step started from (the previous pose
-        moved by the prediction: the ball's memory needs them)."""
+        moved by the prediction: the ball's memory needs them); ``quality`` the frame's
+        quality.csv row (``fit_score``, ``no_data``, ``reinitialised``) and ``palm`` its tracked
+        palm centre (3,) mm, for the loss monitor's memory."""
         seg = self._segment(frame, hand_point)
         if previous is not None:
             self._held_ball(seg, previous)
+        if quality is not None:
+            q = quality
+            self.monitor.replay(frame.depth_mm, float(q["fit_score"]), bool(q["no_data"]),
+                                bool(q["reinitialised"]), palm)  # fmt: skip
 
     def _held_ball(self, seg, previous: H.PartPoses):
         """The segmentation's observation with the ball the hand holds (``BallMemory``)."""
@@ -281,12 +296,48 @@ class Tracker:
         Like the segmenter's memory (table plane, arm), the tracker's ``ball``
         (``BallMemory``) carries over from frame to frame: where the reaching task's ball is,
         and whether the hand holds it (quality column ``ball_held``): the ball moves with the
-        pose the step starts from (the previous pose moved by the prediction).
+        pose the step starts from (the previous pose moved by the prediction). So does the
+        ``monitor`` (``jaxhand.recovery``): after a run of poorly fitting frames the hand is
+        flagged ``lost`` and, with ``config.recovery`` on, re-detected; a detection that
+        explains the frame better replaces the state and the frame is tracked again from it
+        (flagged ``reinitialised``).
         """
         if self.segmenter is None:
             raise RuntimeError("call Tracker.prepare(recording) (or track) before step")
         if self.rest_twist is None:
             self.rest_twist = float(state.angles[0, 2])
+        new_state, result = self._track_frame(state, frame, position)
+        monitor = self.monitor
+        monitor.observe(frame.depth_mm)
+        monitor.update(result.quality["fit_score"], bool(result.quality["no_data"]),
+                       result.centre[0])  # fmt: skip
+        reinitialised = False
+        if monitor.due():
+            found = monitor.choose(self._redetect(frame))
+            if found is not None and monitor.accepts(found.score, result.quality["fit_score"]):
+                new_state, result = self._track_frame(
+                    HandState.from_pose(found.pose, self.shape), frame, position
+                )
+                monitor.recovered(result.centre[0])
+                reinitialised = True
+        lost = monitor.lost
+        flags = result.flags + tuple(
+            name for name, on in (("lost", lost), ("reinitialised", reinitialised)) if on
+        )
+        quality = {**result.quality, "lost": int(lost), "reinitialised": int(reinitialised)}
+        return new_state, dataclasses.replace(result, quality=quality, flags=flags)
+
+    def _redetect(self, frame):
+        """The detector on ``frame`` with the subject's shape and the recent frames' motion
+        (``jaxhand.detect.detections``): its detections."""
+        from jaxhand.detect import detections
+
+        return detections(frame, self.intrinsics, shape=self.shape, limits=self.limits,
+                      config=self.config.detect, segment=self.config.segment,
+                      motion=self.monitor.motion())  # fmt: skip
+
+    def _track_frame(self, state: HandState, frame, position: int | None):
+        """:meth:`step` without the loss monitor: segmentation, device step, quality."""
         t0 = time.perf_counter()
         # 1. host: the previous pose moved by the motion model, the frame segmented around it
         prev = state.predicted(self.config.prediction)
@@ -299,8 +350,10 @@ class Tracker:
                           jnp.float32(self.rest_twist))  # fmt: skip
         out = jax.device_get(dev)
         t2 = time.perf_counter()
-        # 3. host: how well the pose explains the frame's hand points
+        # 3. host: how well the pose explains the frame's hand points and silhouette
         n_points, outlier, residual = self._fit_quality(seg, frame, out.parts)
+        off = off_silhouette(out.parts, self.shape, seg.region_mask | seg.hand_mask,
+                             self.intrinsics)  # fmt: skip
         t3 = time.perf_counter()
         # 4. bookkeeping: the frame's result, the next state
         no_data = bool(out.no_data)
@@ -320,6 +373,10 @@ class Tracker:
             "host_ms": 1e3 * ((t1 - t0) + (t3 - t2)),
             "device_ms": 1e3 * (t2 - t1),
             "segment_flags": " ".join(seg.flags),
+            "off_silhouette": off,
+            "fit_score": (1.0 if not np.isfinite(outlier) else outlier) + off,
+            "lost": 0,
+            "reinitialised": 0,
         }
         flags = tuple(
             name for name, on in (("no_data", no_data), ("collision_corrected",

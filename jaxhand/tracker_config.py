@@ -8,6 +8,7 @@ import dataclasses
 
 from jaxhand.detect.detector import DetectConfig
 from jaxhand.hypotheses import HypothesisConfig
+from jaxhand.recovery import RecoveryConfig
 from jaxhand.segment import SegmentConfig
 from jaxhand.step import StepConfig
 
@@ -38,7 +39,9 @@ class TrackerConfig:
     at ``MAX_MOVE_MM`` per frame (3 m/s at 30 frames/s).
     ``detect``: the detector that finds the start of a recording without ``init.json``
     (``jaxhand.detect``), its cue to the moving hand taken from the first
-    ``detect_motion_frames`` frames (10 of them, evenly spaced).
+    ``detect_motion_frames`` frames (10 of them, evenly spaced); ``recovery``: loss detection
+    and re-initialisation by that detector while tracking (``jaxhand.recovery``; the thesis had
+    none).
     """
 
     step: StepConfig = StepConfig()
@@ -50,6 +53,7 @@ class TrackerConfig:
     seed: int = 0
     detect: DetectConfig = DetectConfig()
     detect_motion_frames: int = 30
+    recovery: RecoveryConfig = RecoveryConfig()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.prediction <= 1.0:
@@ -60,7 +64,8 @@ class TrackerConfig:
         """The thesis's configuration: max-sum alone (``StepConfig.thesis()``), no motion model;
         ``kwargs`` set other fields (a given ``step`` loses its refinement)."""
         step = dataclasses.replace(kwargs.pop("step", StepConfig()), refinement=False)
-        return cls(step=step, **{"prediction": 0.0, **kwargs})
+        defaults = {"prediction": 0.0, "recovery": RecoveryConfig(enabled=False)}
+        return cls(step=step, **{**defaults, **kwargs})
 
     @classmethod
     def with_hypotheses(

@@ -33,7 +33,7 @@ from jaxhand.refine.config import RefineConfig
 from jaxhand.segment import Segmenter
 from jaxhand.segment.config import SegmentConfig
 
-__all__ = ["DetectConfig", "Detection", "detect", "detections"]
+__all__ = ["DetectConfig", "Detection", "detect", "detections", "fit_shares", "off_silhouette"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,38 +103,67 @@ def _starts(seg, shape: H.HandShape, intr: Intrinsics, cfg: DetectConfig):
     frames = palm_frames(axes, cfg.rolls, cfg.flexions_deg)
     centre = pts.mean(axis=0)
     centre = centre + cfg.depth_offset_mm * centre / np.linalg.norm(centre)
-    half = 0.5 * float(shape.lengths[0])
-    wrists = []
-    for R in frames:
-        # the palm's centre on the hand points' centroid, unless the arm fit gives the wrist
-        wrists.append(wrist if wrist is not None else centre - half * R[:, 0])
-    wrists = np.asarray(wrists, np.float32)
     lib = library_angles(cfg.library)
     n_f, n_l = len(frames), len(lib)
-    W = np.repeat(wrists, n_l, axis=0)
     R = np.repeat(frames, n_l, axis=0)
-    A = np.tile(lib, (n_f, 1, 1))
-    return W, R, A
+    A = np.tile(lib, (n_f, 1, 1)).astype(np.float32)
+    # each start twice: its wrist at the arm fit's wrist, and its model's centroid on the hand
+    # points' (an arm fit's wrist may sit in the palm or down the forearm)
+    centred = centre - np.asarray(_centroid_offsets(jnp.asarray(R), jnp.asarray(A), shape))
+    first = centred if wrist is None else np.repeat(wrist[None], len(R), axis=0)
+    W = np.concatenate([first, centred]).astype(np.float32)  # always 2×: one compiled shape
+    return W, np.concatenate([R, R]), np.concatenate([A, A])
 
 
-def _quality(parts, shape, pts, seg, intr: Intrinsics) -> tuple[float, float]:
-    """(outlier share of the hand pixels, share of model axis samples off the silhouette)."""
-    parts_np = H.PartPoses(np.asarray(parts.centre), np.asarray(parts.rotation))
-    dist = np.abs(evaluate.model_distance(pts, parts_np, shape))
-    outlier = float(np.mean(dist > evaluate.OUTLIER_MM)) if len(pts) else 1.0
-    # the model's part axes sampled, projected: on the hand mask (dilated by a pixel) or not
+@jax.jit
+def _centroid_offsets(rotations, angles, shape: H.HandShape):
+    """(S, 3) mm: each start's area-weighted centroid of its parts relative to its wrist (the
+    palm π a b, each phalanx 2 r L: the area the parts show the camera)."""
+    ax = shape.palm_axes
+    w = jnp.concatenate([jnp.pi * ax[:1] * ax[1:2], 2.0 * shape.radii[1:] * shape.lengths[1:]])
+    w = w / jnp.sum(w)
+
+    def one(R, a):
+        parts = H.forward(H.KinematicPose(jnp.zeros(3), R, a), shape)
+        return jnp.sum(w[:, None] * parts.centre, axis=0)
+
+    return jax.vmap(one)(rotations, angles)
+
+
+def off_silhouette(parts, shape, region_mask, intr: Intrinsics) -> float:
+    """The share (0 … 1) of the model's part-axis samples (7 along each part's long axis) that
+    project off ``region_mask`` (H, W) bool dilated by two pixels, or out of the image: model
+    put where the segmented hand is not."""
     c, R = np.asarray(parts.centre), np.asarray(parts.rotation)
     L = np.asarray(shape.lengths)
     t = np.linspace(-0.45, 0.45, 7)
     samples = c[:, None, :] + (t[None, :, None] * L[:, None, None]) * R[:, None, :, 0]
     uv = project(samples.reshape(-1, 3), intr)
+    inside = np.isfinite(uv).all(axis=1)
+    uv = np.where(inside[:, None], uv, -1.0)
+    inside &= (uv[:, 0] >= 0) & (uv[:, 0] < intr.width) & (uv[:, 1] >= 0)
+    inside &= uv[:, 1] < intr.height
     u = np.clip(np.round(uv[:, 0]).astype(int), 0, intr.width - 1)
     v = np.clip(np.round(uv[:, 1]).astype(int), 0, intr.height - 1)
-    inside = np.isfinite(uv).all(axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] < intr.width)
-    inside &= (uv[:, 1] >= 0) & (uv[:, 1] < intr.height)
-    mask = cv2.dilate(seg.region_mask.view(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    on = inside & mask[v, u]
-    return outlier, float(1.0 - on.mean())
+    mask = cv2.dilate(np.asarray(region_mask, np.uint8), np.ones((5, 5), np.uint8)) > 0
+    return float(1.0 - (inside & mask[v, u]).mean())
+
+
+def fit_shares(parts, shape, points, region_mask, intr: Intrinsics) -> tuple[float, float]:
+    """How well part poses ``parts`` of ``shape`` explain a segmented hand: (the share of its
+    hand ``points`` (N, 3) mm farther than ``evaluate.OUTLIER_MM`` from the model (1 without
+    points), :func:`off_silhouette`). Lower is better; their sum is the detector's ``score``
+    and the tracker's ``fit_score`` (``jaxhand.recovery``)."""
+    parts_np = H.PartPoses(np.asarray(parts.centre), np.asarray(parts.rotation))
+    outlier = 1.0
+    if len(points):
+        dist = np.abs(evaluate.model_distance(points, parts_np, shape))
+        outlier = float(np.mean(dist > evaluate.OUTLIER_MM))
+    return outlier, off_silhouette(parts_np, shape, region_mask, intr)
+
+
+def _quality(parts, shape, pts, seg, intr: Intrinsics) -> tuple[float, float]:
+    return fit_shares(parts, shape, pts, seg.region_mask, intr)
 
 
 class _Seg:

@@ -1,0 +1,149 @@
+"""Losing the hand and finding it again: loss detection and re-initialisation while tracking.
+
+    each tracked frame ─► its fit score (outlier share + off-silhouette share, the detector's
+        ``score``; ``detect.fit_shares``) ─► :class:`LossMonitor`: ``lost_after`` poor frames
+        in a row (score above ``poor_score``, or no data) and the hand is called lost
+    while lost, every ``retry_every`` frames ─► the detector on the frame (``jaxhand.detect``,
+        the subject's shape, the motion of the last frames as the cue to the moving hand)
+        ─► of its detections the one of lowest score + (distance of its palm from the last
+        well-fitting palm) / ``near_mm`` (a hand does not jump across the scene while lost;
+        the other hand, the forearm or the head may fit a hand model as well as the hand)
+        ─► accepted only when its score is itself good (below ``poor_score``) and better than
+        the tracked pose's by ``margin``; the tracker then steps the frame again from it
+
+A tracked pose that slid off the hand keeps explaining little of the hand's pixels and puts model
+where the silhouette is not, so the two shares (each 0 … 1) that judge a detection also judge
+the tracker; one poor frame (a grasp that hides the fingers, a frame of sensor noise) is not a
+loss, a run of them is. Frames from the loss to the recovery are flagged ``lost``; the frame
+re-initialised is flagged ``reinitialised``; nothing is filled in between.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+
+import numpy as np
+
+__all__ = ["LossMonitor", "RecoveryConfig", "displaced"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RecoveryConfig:
+    """Loss detection and re-initialisation (module doc). ``enabled`` False: losses are still
+    flagged, never recovered. ``motion_frames``: recent depth frames kept for the motion cue."""
+
+    enabled: bool = True
+    poor_score: float = 0.6
+    lost_after: int = 3
+    retry_every: int = 3
+    margin: float = 0.1
+    near_mm: float = 500.0
+    motion_frames: int = 8
+
+    def __post_init__(self) -> None:
+        if self.lost_after < 1 or self.retry_every < 1 or self.motion_frames < 2:
+            raise ValueError("lost_after and retry_every must be ≥ 1, motion_frames ≥ 2")
+
+
+class LossMonitor:
+    """The tracker's memory of how the last frames fitted (host, per recording): the run of
+    poor frames, whether the hand is lost and since when a re-detection was last tried, and the
+    last ``motion_frames`` depth images (for ``detect.candidates.motion_map``)."""
+
+    def __init__(self, config: RecoveryConfig | None = None) -> None:
+        self.config = RecoveryConfig() if config is None else config
+        self.poor_run = 0
+        self.lost = False
+        self.since_try = 0
+        self.last_good_palm: np.ndarray | None = None
+        self.depths: collections.deque = collections.deque(maxlen=self.config.motion_frames)
+
+    def observe(self, depth_mm) -> None:
+        """Remember a frame's depth (H, W) mm for the motion cue."""
+        self.depths.append(np.asarray(depth_mm, np.float32))
+
+    def update(self, score: float, no_data: bool = False, palm=None) -> bool:
+        """Account one tracked frame of fit ``score`` (NaN or ``no_data``: poor) and palm centre
+        ``palm`` (3,) mm; True when the hand is lost after it."""
+        poor = bool(no_data or not score <= self.config.poor_score)
+        if not poor and palm is not None:
+            self.last_good_palm = np.asarray(palm, float)
+        self.poor_run = self.poor_run + 1 if poor else 0
+        if self.poor_run >= self.config.lost_after and not self.lost:
+            self.lost, self.since_try = True, self.config.retry_every  # try at once
+        elif not poor:
+            self.lost = False
+        return self.lost
+
+    def due(self) -> bool:
+        """Whether a re-detection is due on this frame (lost, recovery on, ``retry_every``
+        frames since the last try); counts the frame."""
+        if not (self.lost and self.config.enabled):
+            return False
+        self.since_try += 1
+        if self.since_try >= self.config.retry_every:
+            self.since_try = 0
+            return True
+        return False
+
+    def accepts(self, detected_score: float, tracked_score: float) -> bool:
+        """Whether a detection of ``detected_score`` replaces a tracked pose of
+        ``tracked_score`` (module doc)."""
+        c = self.config
+        tracked = tracked_score if np.isfinite(tracked_score) else np.inf
+        return bool(detected_score <= c.poor_score and detected_score + c.margin < tracked)
+
+    def recovered(self, palm=None) -> None:
+        """The hand was found again (at ``palm``): the poor run ends."""
+        self.poor_run, self.lost, self.since_try = 0, False, 0
+        if palm is not None:
+            self.last_good_palm = np.asarray(palm, float)
+
+    def choose(self, found):
+        """The detection to try of ``found`` (``jaxhand.detect.Detection`` list; module doc),
+        or None."""
+        if not found:
+            return None
+
+        def cost(d):
+            if self.last_good_palm is None:
+                return d.score
+            palm = np.asarray(d.parts.centre)[0]
+            return d.score + np.linalg.norm(palm - self.last_good_palm) / self.config.near_mm
+
+        return min(found, key=cost)
+
+    def replay(self, depth_mm, score: float, no_data: bool, reinitialised: bool, palm) -> None:
+        """Account an already tracked frame as :meth:`jaxhand.tracker.Tracker.step` did (a
+        resumed run), from what its quality.csv row says and its palm centre (3,) mm."""
+        self.observe(depth_mm)
+        if reinitialised:
+            self.recovered(palm)
+            return
+        self.update(score, no_data, palm)
+        self.due()
+
+    def motion(self):
+        """The motion map of the remembered frames (None with fewer than two)."""
+        from jaxhand.detect.candidates import motion_map
+
+        return motion_map(self.depths) if len(self.depths) >= 2 else None
+
+
+def displaced(parts, rng: np.random.Generator, offset_mm: float = 80.0, turn_deg: float = 45.0):
+    """A forced loss (tests, ``benchmarks/recovery.py``): part poses ``parts`` turned
+    ``turn_deg`` about a random axis through the palm centre and moved ``offset_mm`` in a random
+    direction, drawn from ``rng``."""
+    from jaxhand import hand as H
+
+    c, R = np.asarray(parts.centre, float), np.asarray(parts.rotation, float)
+    k = rng.normal(size=3)
+    k /= np.linalg.norm(k)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    t = np.deg2rad(turn_deg)
+    Q = np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K  # Rodrigues
+    move = rng.normal(size=3)
+    move *= offset_mm / np.linalg.norm(move)
+    c2 = c[0] + (c - c[0]) @ Q.T + move
+    return H.PartPoses(c2.astype(np.float32), (Q @ R).astype(np.float32))
