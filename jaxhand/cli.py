@@ -246,7 +246,8 @@ def _cmd_init(args: argparse.Namespace) -> int:
     hand = args.hand or "right"
     tracker = Tracker(shape=H.HandShape.default(handedness=hand))
     print(f"detecting the hand in the first frame of {args.recording} ...", file=sys.stderr)
-    start = tracker.detect_start(rec, either_hand=args.hand is None)
+    start = tracker.detect_start(rec, either_hand=args.hand is None,
+                                 colour_model=args.colour_model)  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(start, indent=1) + "\n")
     frame = rec[0]
@@ -259,8 +260,11 @@ def _cmd_init(args: argparse.Namespace) -> int:
     png = out.with_suffix(".png")
     viz.save_png(png, picture)
     d = start["detected"]
-    print(f"wrote {out} ({start['hand']} hand; {100 * d['outlier_share']:.0f} % of its "
-          f"{d['n_points']} pixels unexplained) and {png}: check the picture, then "
+    if d.get("source") == "mediapipe":
+        how = f"MediaPipe, {d['n_measured']} of 21 landmarks on the depth"
+    else:
+        how = f"{100 * d['outlier_share']:.0f} % of its {d['n_points']} pixels unexplained"
+    print(f"wrote {out} ({start['hand']} hand; {how}) and {png}: check the picture, then "
           f"copy {out.name} beside the frames as init.json or track as it is")  # fmt: skip
     return 0
 
@@ -484,6 +488,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="which hand (default: the better fit of both)",
     )
     ini.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    ini.add_argument(
+        "--colour-model",
+        default=None,
+        metavar="PATH",
+        help="start from MediaPipe's landmarks on the colour image (the model file or folder; "
+        "needs jaxhand[mediapipe]); the depth detector when it finds no hand",
+    )
     _add_camera_options(ini)
     ini.set_defaults(func=_cmd_init)
 

@@ -17,6 +17,7 @@ pipeline with our refinement and motion model); ``TrackerConfig.thesis()`` is th
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from collections.abc import Iterator
 
@@ -193,17 +194,30 @@ class Tracker:
         self.rest_twist = float(result.pose.angles[0, 2])
         return HandState.from_pose(result.pose, self.shape)
 
-    def detect_start(self, recording, position: int = 0, *, either_hand: bool = False) -> dict:
+    def detect_start(self, recording, position: int = 0, *, either_hand: bool = False,
+                     colour_model=None) -> dict:  # fmt: skip
         """Detect the hand in frame ``position`` of ``recording`` (``jaxhand.detect``, with this
         tracker's shape — or, with ``either_hand``, the default shape of both hands, the better
         fit kept — and the motion of the frames that follow it as the cue to which candidate
         is the moving hand): an ``init.json``-like dict (``frame``, ``keypoints_mm``,
         ``hand``, ``detected`` with the detection's score and its parts), or ValueError when
-        no hand is found."""
+        no hand is found. With ``colour_model`` (a MediaPipe model path, or True: the one
+        ``detect.colour.find_model`` finds) and registered colour, MediaPipe's landmarks lifted
+        by the depth start it instead (``jaxhand.detect.colour``), the depth detector the
+        fallback when MediaPipe cannot run or finds no hand."""
         from jaxhand.detect import detect
         from jaxhand.detect.candidates import motion_map
 
         frame = recording[position]
+        if colour_model is not None and frame.color is not None:
+            from jaxhand.detect.colour import ColourUnavailable, colour_start
+
+            path = None if colour_model is True else colour_model
+            hand = None if either_hand else self.shape.handedness
+            try:
+                return colour_start(frame, recording.intrinsics, path, hand, shape=self.shape)
+            except (ColourUnavailable, ValueError) as e:
+                print(f"colour start: {e}; the depth detector starts instead", file=sys.stderr)
         end = min(len(recording), position + self.config.detect_motion_frames)
         ahead = np.unique(np.linspace(position, end - 1, min(10, end - position)).astype(int))
         motion = motion_map(recording[int(i)].depth_mm for i in ahead) if len(ahead) > 1 else None
