@@ -125,3 +125,16 @@ def test_nothing_to_detect_in_an_empty_scene():
     depth = np.full((480, 640), 1000.0, np.float32)  # a wall, nothing in front of it
     frame = Frame(index=0, timestamp=0.0, depth_mm=depth, color=None)
     assert detect(frame, KINECT_V1, hand="right") is None
+
+
+def test_a_wall_behind_the_subject_is_not_taken_for_the_table():
+    """A plane of table size 2 m away with an arm-like bar 1.2 m in front of it (NYU's frames:
+    no table, a wall behind the subject): nothing lies within reach above the 'table', so the
+    workspace falls back to the nearest surfaces and the bar's end is a candidate."""
+    depth = np.zeros((480, 640), np.float32)
+    depth[100:400, 120:520] = 2000.0  # a wall facing the camera, about 1.4 × 1.0 m
+    depth[200:230, 250:420] = 800.0  # an arm ending in a hand, about 230 × 40 mm
+    cands = hand_candidates(depth, KINECT_V1)
+    assert cands, "no candidate: the wall was taken for the table"
+    ends = [c.tip for c in cands if abs(c.tip[2] - 800.0) < 50.0]
+    assert ends and min(abs(t[0] - _grid_points(depth)[215, 419][0]) for t in ends) < 40.0

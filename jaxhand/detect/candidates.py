@@ -10,7 +10,8 @@ find heads, hands and feet as accumulative geodesic extrema (AGEX). Here, depth-
    ``max_from_table_mm`` of its middle (the
    table: of the ``planes`` largest planes the first of at most ``max_table_m2``, since the
    largest may be a wall or the floor; without one: within ``no_table_depth_mm`` behind the
-   nearest surface), the depth image reduced to at most ``work_width`` pixels across;
+   nearest surface, as when nothing of hand size lies above the plane taken for the table),
+   the depth image reduced to at most ``work_width`` pixels across;
 2. the surfaces cut at depth discontinuities (a neighbour farther than ``jump_mm``, or
    ``jump_share`` of the depth, away), so a hand held in front of the torso is its own surface;
 3. on each surface of hand size or more, the AGEX points: from the surface's centroid, the
@@ -169,7 +170,19 @@ def _workspaces(depth, intr: Intrinsics, cfg: CandidateConfig, rng) -> np.ndarra
             table = fit
         rest = np.where(fit.mask, 0.0, rest).astype(np.float32)
     keep = _workspace(depth, table, intr, cfg)
-    return np.where(keep & (rest > 0), depth, 0.0).astype(np.float32)
+    out = np.where(keep & (rest > 0), depth, 0.0).astype(np.float32)
+    if table is not None and not _holds_a_hand(out, intr, cfg):
+        # the plane taken for the table is not one (a wall behind the subject): nothing of
+        # hand size lies above it, so the workspace is the nearest surfaces' instead
+        keep = _workspace(depth, None, intr, cfg)
+        out = np.where(keep, depth, 0.0).astype(np.float32)
+    return out
+
+
+def _holds_a_hand(depth, intr: Intrinsics, cfg: CandidateConfig) -> bool:
+    """Whether ``depth`` (H, W) mm holds at least ``min_area_mm2`` of surface."""
+    z = depth[depth > 0].astype(float)
+    return float(np.sum(z * z) / (intr.fx * intr.fy)) >= cfg.min_area_mm2
 
 
 def hand_candidates(depth_mm: np.ndarray, intr: Intrinsics, cfg: CandidateConfig | None = None,
