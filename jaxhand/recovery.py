@@ -3,7 +3,9 @@
     each tracked frame ─► its fit score (outlier share + off-silhouette share, the detector's
         ``score``; ``detect.fit_shares``) ─► :class:`LossMonitor`: ``lost_after`` poor frames
         in a row (score above ``poor_score``, or no data) and the hand is called lost
-    while lost, every ``retry_every`` frames ─► the detector on the frame (``jaxhand.detect``,
+    while lost, after ``retry_every`` frames, then twice as long after each rejected try (up to
+        ``max_retry_every``: a long loss costs a detection now and then, not every frame)
+        ─► the detector on the frame (``jaxhand.detect``,
         the subject's shape, the motion of the last frames as the cue to the moving hand)
         ─► of its detections the one of lowest score + (distance of its palm from the last
         well-fitting palm) / ``near_mm`` (a hand does not jump across the scene while lost;
@@ -37,6 +39,7 @@ class RecoveryConfig:
     poor_score: float = 0.6
     lost_after: int = 3
     retry_every: int = 3
+    max_retry_every: int = 24
     margin: float = 0.1
     near_mm: float = 500.0
     motion_frames: int = 8
@@ -44,6 +47,8 @@ class RecoveryConfig:
     def __post_init__(self) -> None:
         if self.lost_after < 1 or self.retry_every < 1 or self.motion_frames < 2:
             raise ValueError("lost_after and retry_every must be ≥ 1, motion_frames ≥ 2")
+        if self.max_retry_every < self.retry_every:
+            raise ValueError("max_retry_every must be ≥ retry_every")
 
 
 class LossMonitor:
@@ -56,6 +61,7 @@ class LossMonitor:
         self.poor_run = 0
         self.lost = False
         self.since_try = 0
+        self.interval = self.config.retry_every
         self.last_good_palm: np.ndarray | None = None
         self.depths: collections.deque = collections.deque(maxlen=self.config.motion_frames)
 
@@ -71,18 +77,19 @@ class LossMonitor:
             self.last_good_palm = np.asarray(palm, float)
         self.poor_run = self.poor_run + 1 if poor else 0
         if self.poor_run >= self.config.lost_after and not self.lost:
-            self.lost, self.since_try = True, self.config.retry_every  # try at once
+            self.lost, self.interval = True, self.config.retry_every
+            self.since_try = self.interval  # try at once
         elif not poor:
             self.lost = False
         return self.lost
 
     def due(self) -> bool:
-        """Whether a re-detection is due on this frame (lost, recovery on, ``retry_every``
-        frames since the last try); counts the frame."""
+        """Whether a re-detection is due on this frame (lost, recovery on, the retry interval
+        passed since the last try); counts the frame."""
         if not (self.lost and self.config.enabled):
             return False
         self.since_try += 1
-        if self.since_try >= self.config.retry_every:
+        if self.since_try >= self.interval:
             self.since_try = 0
             return True
         return False
@@ -94,9 +101,14 @@ class LossMonitor:
         tracked = tracked_score if np.isfinite(tracked_score) else np.inf
         return bool(detected_score <= c.poor_score and detected_score + c.margin < tracked)
 
+    def rejected(self) -> None:
+        """A re-detection found nothing better: the next waits twice as long."""
+        self.interval = min(2 * self.interval, self.config.max_retry_every)
+
     def recovered(self, palm=None) -> None:
         """The hand was found again (at ``palm``): the poor run ends."""
         self.poor_run, self.lost, self.since_try = 0, False, 0
+        self.interval = self.config.retry_every
         if palm is not None:
             self.last_good_palm = np.asarray(palm, float)
 
@@ -122,7 +134,8 @@ class LossMonitor:
             self.recovered(palm)
             return
         self.update(score, no_data, palm)
-        self.due()
+        if self.due():
+            self.rejected()
 
     def motion(self):
         """The motion map of the remembered frames (None with fewer than two)."""

@@ -334,6 +334,8 @@ class Tracker:
                 )
                 monitor.recovered(result.centre[0])
                 reinitialised = True
+            else:
+                monitor.rejected()
         lost = monitor.lost
         flags = result.flags + tuple(
             name for name, on in (("lost", lost), ("reinitialised", reinitialised)) if on

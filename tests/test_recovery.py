@@ -26,6 +26,8 @@ def test_a_run_of_poor_frames_is_a_loss_and_one_good_frame_ends_it():
     assert not m.due()
     m.update(0.8, no_data=True)
     assert m.due()
+    m.rejected()  # nothing better found: the next try waits 4 frames, then 8
+    assert [(m.update(0.8), m.due())[1] for _ in range(4)] == [False, False, False, True]
     assert m.update(0.3) is False and not m.due()  # the tracker found its own way back
     off = LossMonitor(RecoveryConfig(enabled=False, lost_after=1))
     assert off.update(0.9) and not off.due()  # flagged, never re-detected
@@ -47,12 +49,15 @@ def test_the_replay_of_a_run_leaves_the_monitor_as_the_run_did():
     for k, s in enumerate(scores):
         live.observe(depth + k)
         live.update(float(s))
-        re = live.due() and s > 1.0  # the detection accepted now and then
+        due = live.due()
+        re = due and s > 1.0  # the detection accepted now and then
         if re:
             live.recovered()
+        elif due:
+            live.rejected()
         replayed.replay(depth + k, float(s), False, re, None)
-        assert (live.poor_run, live.lost, live.since_try) == (
-            replayed.poor_run, replayed.lost, replayed.since_try)  # fmt: skip
+        assert (live.poor_run, live.lost, live.since_try, live.interval) == (
+            replayed.poor_run, replayed.lost, replayed.since_try, replayed.interval)  # fmt: skip
     assert [float(d[0, 0]) for d in replayed.depths] == [37.0, 38.0, 39.0]
 
 
