@@ -198,6 +198,10 @@ def _tracker_config(args: argparse.Namespace):
         config = dataclasses.replace(config, prediction=args.predict)
     if args.self_occlusion is not None:
         config = config.with_self_occlusion(args.self_occlusion)
+    if args.no_recovery:
+        config = dataclasses.replace(
+            config, recovery=dataclasses.replace(config.recovery, enabled=False)
+        )
     return config
 
 
@@ -343,6 +347,11 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
         metavar="MM",
         help="where the previous pose hides a part behind another by more than MM, compare its "
         "hypotheses there with the composite depth (EvidenceConfig.self_occlusion; alone: 5)",
+    )
+    p.add_argument(
+        "--no-recovery",
+        action="store_true",
+        help="flag a lost hand but never re-detect it (jaxhand.recovery; off with --thesis)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
