@@ -35,11 +35,15 @@ TURN_DEG = 45.0
 WITHIN = 10
 
 
+LOST_AFTER = None  # --lost-after: the loss rule's run length (None: RecoveryConfig's)
+
+
 def _config(recover: bool):
     from jaxhand.recovery import RecoveryConfig
     from jaxhand.tracker import TrackerConfig
 
-    return TrackerConfig(recovery=RecoveryConfig(enabled=recover))
+    extra = {} if LOST_AFTER is None else {"lost_after": LOST_AFTER}
+    return TrackerConfig(recovery=RecoveryConfig(enabled=recover, **extra))
 
 
 def _frames(results, gt) -> dict:
@@ -122,10 +126,14 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=None, help="free runs: only the first FRAMES")
     ap.add_argument("--suite-out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
+    ap.add_argument("--lost-after", type=int, default=None, help="RecoveryConfig.lost_after")
     args = ap.parse_args(argv)
+    global LOST_AFTER
+    LOST_AFTER = args.lost_after
     if not (args.forced or args.free):
         ap.error("say --forced, --free or both")
-    folder = args.out / f"recovery_{args.suite}"
+    tag = "" if args.lost_after is None else f"_l{args.lost_after}"
+    folder = args.out / f"recovery_{args.suite}{tag}"
     folder.mkdir(parents=True, exist_ok=True)
     forced, free = {}, {}
     for world in suites.selected(args.suite, args.only):

@@ -44,7 +44,9 @@ class DetectConfig:
     tracker's refinement objective as ``search.detection_objective`` widens it), how many
     candidates are scored at their best start (``max_candidates``) and how many of those, the
     best, are solved (``solve_candidates``); with a motion map, only candidates moving at least
-    ``moving_share`` as much as the most moving one."""
+    ``moving_share`` as much as the most moving one. Without a given shape, the best solved
+    candidate is solved again with the default hand scaled by each of ``scales`` (hands differ
+    by ±10 % in length) and the best-scoring size kept."""
 
     candidates: CandidateConfig = CandidateConfig()
     rolls: int = 8
@@ -57,6 +59,7 @@ class DetectConfig:
     solve_candidates: int = 3
     moving_share: float = 0.25
     depth_offset_mm: float = 10.0
+    scales: tuple[float, ...] = (0.9, 1.1)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -246,24 +249,35 @@ def detections(
             prepared.append((rough, cand, res, seg, pts, sh, (W, R, A)))
     prepared.sort(key=lambda item: item[0])
     found: list[Detection] = []  # stage 2: the best candidates solved
-    for _, cand, res, seg, pts, sh, (W, R, A) in prepared[: cfg.solve_candidates]:
-        out = search_poses(W, R, A, res.observation, sh, limits, intr, objective,
-                           min(cfg.keep, len(W)), cfg.steps)  # fmt: skip
-        parts = _forward(out.pose, sh)
-        outlier, off = _quality(parts, sh, pts, seg, intr)
-        found.append(
-            Detection(
-                pose=jax.device_get(out.pose),
-                parts=jax.device_get(parts),
-                keypoints=np.asarray(_keypoints(parts, sh)),
-                score=outlier + off,
-                outlier_share=outlier,
-                off_silhouette=off,
-                cost=float(out.cost),
-                candidate=cand,
-                hand_point=np.asarray(res.hand_point, float),
-                n_points=int(len(pts)),
-                shape=sh,
-            )
-        )
+    for _, cand, res, seg, pts, sh, starts in prepared[: cfg.solve_candidates]:
+        found.append(_solve(cand, res, seg, pts, sh, starts, limits, intr, objective, cfg))
+    if shape is None and found and cfg.scales:  # the best candidate at other hand sizes
+        best = min(range(len(found)), key=lambda i: found[i].score)
+        _, cand, res, seg, pts, sh, _ = prepared[best]
+        for scale in cfg.scales:
+            sized = H.HandShape.default(scale=scale, handedness=sh.handedness)
+            starts = tuple(jnp.asarray(x) for x in _starts(seg, sized, intr, cfg))
+            found.append(_solve(cand, res, seg, pts, sized, starts, limits, intr, objective, cfg))
     return found
+
+
+def _solve(cand, res, seg, pts, sh, starts, limits, intr, objective, cfg) -> Detection:
+    """Stage 2 at one candidate: the search solved, its fit judged (module doc)."""
+    W, R, A = starts
+    out = search_poses(W, R, A, res.observation, sh, limits, intr, objective,
+                       min(cfg.keep, len(W)), cfg.steps)  # fmt: skip
+    parts = _forward(out.pose, sh)
+    outlier, off = _quality(parts, sh, pts, seg, intr)
+    return Detection(
+        pose=jax.device_get(out.pose),
+        parts=jax.device_get(parts),
+        keypoints=np.asarray(_keypoints(parts, sh)),
+        score=outlier + off,
+        outlier_share=outlier,
+        off_silhouette=off,
+        cost=float(out.cost),
+        candidate=cand,
+        hand_point=np.asarray(res.hand_point, float),
+        n_points=int(len(pts)),
+        shape=sh,
+    )
