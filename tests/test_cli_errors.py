@@ -92,10 +92,18 @@ def test_health_finds_where_the_hand_was_lost(tmp_path):
              for i, q in enumerate(lows)]  # fmt: skip
     (tmp_path / "quality.csv").write_text("\n".join(rows) + "\n")
     h = run_health(tmp_path / "quality.csv")
-    assert h == {"frames": 10, "low_quality": 7, "no_data": 1, "unreadable": 1, "lost_from": 13}
+    assert h == {"frames": 10, "low_quality": 7, "no_data": 1, "unreadable": 1, "lost": 0,
+                 "reinitialised": 0, "lost_from": 13}  # fmt: skip
     line = health_line(h)
     assert "7 low quality" in line and "1 unreadable" in line
     assert "hand probably lost from frame 13" in line
+    # a run of today's tracker flags the frames it lost (jaxhand.recovery)
+    rows = ["frame,low_quality,no_data,lost,reinitialised,frame_flags"]
+    rows += [f"{i},1,0,{int(2 <= i <= 4)},{int(i == 5)}," for i in range(8)]
+    (tmp_path / "quality.csv").write_text("\n".join(rows) + "\n")
+    h = run_health(tmp_path / "quality.csv")
+    assert (h["lost"], h["reinitialised"], h["lost_from"]) == (3, 1, 2)
+    assert "hand lost from frame 2, 3 frames flagged lost, 1 re-initialisations" in health_line(h)
 
 
 def test_resume_extends_a_trial_run_to_the_whole_recording(trial, full, rec, tmp_path, capsys):
