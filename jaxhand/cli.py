@@ -319,8 +319,8 @@ def _add_tracking_options(p: argparse.ArgumentParser, default_hypotheses: str | 
     p.add_argument(
         "--thesis",
         action="store_true",
-        help="the thesis's configuration for comparison: max-sum alone, no motion model "
-        "(--refine and --predict add those back)",
+        help="the thesis's configuration for comparison: max-sum alone, no motion model, no "
+        "loss recovery (--refine and --predict add the first two back)",
     )
     p.add_argument(
         "--refine",

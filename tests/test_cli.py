@@ -1,5 +1,6 @@
 """The command line: subcommands run as a user would call them."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -46,7 +47,10 @@ def test_tracking_switches_build_the_configuration():
     assert not thesis.step.refinement and thesis.prediction == 0.0
     back = _tracker_config(parse(["track", "REC", "--out", "OUT", "--thesis", "--refine",
                                   "--predict"]))  # fmt: skip
-    assert back == plain
+    assert back == dataclasses.replace(plain, recovery=thesis.recovery)  # the thesis: no recovery
+    assert not thesis.recovery.enabled and plain.recovery.enabled
+    bare = _tracker_config(parse(["track", "R", "--out", "O", "--no-recovery"]))
+    assert not bare.recovery.enabled
     small = _tracker_config(parse(["track", "REC", "--out", "OUT", "--hypotheses", "4,1,9"]))
     assert small.step.hypotheses.n == 36 and small.step.refinement
     args = ["track", "REC", "--out", "OUT", "--hypotheses", "4,1,9", "--refine", "--predict"]
