@@ -13,11 +13,15 @@
         ─► accepted only when its score is itself good (below ``poor_score``) and better than
         the tracked pose's by ``margin``; the tracker then steps the frame again from it
 
-A tracked pose that slid off the hand keeps explaining little of the hand's pixels and puts model
-where the silhouette is not, so the two shares (each 0 … 1) that judge a detection also judge
-the tracker; one poor frame (a grasp that hides the fingers, a frame of sensor noise) is not a
-loss, a run of them is. Frames from the loss to the recovery are flagged ``lost``; the frame
-re-initialised is flagged ``reinitialised``; nothing is filled in between.
+A tracked pose that slid off the hand explains little of the hand's pixels and puts model where
+the silhouette is not, so the two shares (each 0 … 1) that judge a detection also judge the
+tracker. But the tracker's segmentation follows its own pose, so a pose that slid off the hand
+soon explains the pixels around it: a sudden loss is poor for a frame or two only, and one poor
+frame is enough (``lost_after`` 1; ``docs/results.md`` has the measurement). A false alarm costs
+one detection, never the pose: the acceptance rule keeps the tracked pose unless the detection
+is better, and the retry interval grows. Slow drift, where the pose and its segmentation slide
+together, keeps a fair score and is not caught. Frames from the loss to the recovery are flagged
+``lost``; the frame re-initialised is flagged ``reinitialised``; nothing is filled in between.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ class RecoveryConfig:
 
     enabled: bool = True
     poor_score: float = 0.6
-    lost_after: int = 3
+    lost_after: int = 1
     retry_every: int = 3
     max_retry_every: int = 24
     margin: float = 0.1
