@@ -36,6 +36,7 @@ WITHIN = 10
 
 
 LOST_AFTER = None  # --lost-after: the loss rule's run length (None: RecoveryConfig's)
+POOR_SCORE = None  # --poor-score: the loss rule's threshold (None: RecoveryConfig's)
 
 
 def _config(recover: bool):
@@ -43,6 +44,7 @@ def _config(recover: bool):
     from jaxhand.tracker import TrackerConfig
 
     extra = {} if LOST_AFTER is None else {"lost_after": LOST_AFTER}
+    extra.update({} if POOR_SCORE is None else {"poor_score": POOR_SCORE})
     return TrackerConfig(recovery=RecoveryConfig(enabled=recover, **extra))
 
 
@@ -127,12 +129,15 @@ def main(argv=None) -> int:
     ap.add_argument("--suite-out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     ap.add_argument("--lost-after", type=int, default=None, help="RecoveryConfig.lost_after")
+    ap.add_argument("--poor-score", type=float, default=None, help="RecoveryConfig.poor_score")
     args = ap.parse_args(argv)
-    global LOST_AFTER
-    LOST_AFTER = args.lost_after
+    ap_poor = args.poor_score
+    global LOST_AFTER, POOR_SCORE
+    LOST_AFTER, POOR_SCORE = args.lost_after, ap_poor
     if not (args.forced or args.free):
         ap.error("say --forced, --free or both")
     tag = "" if args.lost_after is None else f"_l{args.lost_after}"
+    tag += "" if args.poor_score is None else f"_p{args.poor_score:g}"
     folder = args.out / f"recovery_{args.suite}{tag}"
     folder.mkdir(parents=True, exist_ok=True)
     forced, free = {}, {}
