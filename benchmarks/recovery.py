@@ -13,7 +13,8 @@ GOOD (DESIGN.md); the initialisation issue's target: ≥ 90 % of cases.
 (target: recovery at least halves them), frames flagged lost, re-initialisations.
 Per frame the fit score (``quality["fit_score"]``), the flags and the grade are kept, so the
 loss rule's threshold can be read against the grades. Resumable: one JSON per (recording,
-mode, case) under ``OUT/recovery_SUITE/``; summaries ``OUT/recovery_SUITE_{forced,free}.md``.
+mode, case) under ``OUT/recovery_SUITE[_lN][_pX]/``; summaries beside it, ``…_forced.md`` and
+``…_free.md``.
 """
 
 from __future__ import annotations
@@ -154,9 +155,9 @@ def main(argv=None) -> int:
                     print(f"{name} loss at {k} recovery {mode}: first GOOD {r['first_good']}, "
                           f"{''.join(g[0] for g in r['grades'])}", flush=True)  # fmt: skip
         if args.free:
-            tag = "" if args.frames is None else f"_f{args.frames}"
+            frames = "" if args.frames is None else f"_f{args.frames}"
             for mode in ("on", "off"):
-                path = folder / f"{name}_free{tag}_{mode}.json"
+                path = folder / f"{name}_free{frames}_{mode}.json"
                 r = _cached(path, free_run, rec, mode == "on", args.frames)
                 free[(name, mode)] = r
                 bad = sum(g == "BAD" for g in r["grades"])
@@ -164,13 +165,13 @@ def main(argv=None) -> int:
                       f"{sum(r['lost'])}, re-initialised {sum(r['reinitialised'])}",
                       flush=True)  # fmt: skip
     if forced:
-        _forced_summary(args, forced)
+        _forced_summary(args, forced, tag)
     if free:
-        _free_summary(args, free)
+        _free_summary(args, free, tag)
     return 0
 
 
-def _forced_summary(args, forced: dict) -> None:
+def _forced_summary(args, forced: dict, tag: str) -> None:
     lines = [f"# Forced losses: suite `{args.suite}`", ""]
     for mode in ("on", "off"):
         rs = [r for (_, _, m), r in forced.items() if m == mode]
@@ -189,11 +190,11 @@ def _forced_summary(args, forced: dict) -> None:
         lines.append(f"| {name} | {j} | {r['frame']} | {''.join(g[0] for g in r['grades'])} | "
                      f"{r['first_good']} | {''.join(g[0] for g in o['grades']) if o else ''} | "
                      f"{o['first_good'] if o else ''} |")  # fmt: skip
-    (args.out / f"recovery_{args.suite}_forced.md").write_text("\n".join(lines) + "\n")
+    (args.out / f"recovery_{args.suite}{tag}_forced.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
-def _free_summary(args, free: dict) -> None:
+def _free_summary(args, free: dict, tag: str) -> None:
     lines = [f"# Free runs with and without recovery: suite `{args.suite}`", ""]
     tot = {}
     for mode in ("on", "off"):
@@ -229,7 +230,7 @@ def _free_summary(args, free: dict) -> None:
                      f"{sum(g == 'BAD' for g in o['grades'])} | {sum(r['lost'])} | "
                      f"{sum(r['reinitialised'])} | {np.mean(r['mean_mm']):.1f} | "
                      f"{np.mean(o['mean_mm']):.1f} |")  # fmt: skip
-    (args.out / f"recovery_{args.suite}_free.md").write_text("\n".join(lines) + "\n")
+    (args.out / f"recovery_{args.suite}{tag}_free.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
