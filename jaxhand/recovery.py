@@ -3,8 +3,9 @@
     each tracked frame ─► its fit score (outlier share + off-silhouette share, the detector's
         ``score``; ``detect.fit_shares``) ─► :class:`LossMonitor`: ``lost_after`` poor frames
         in a row (score above ``poor_score``, or no data) and the hand is called lost
-    while lost, after ``retry_every`` frames, then twice as long after each rejected try (up to
-        ``max_retry_every``: a long loss costs a detection now and then, not every frame)
+    while lost, at once, then ``retry_every`` frames after the last try, twice as long after
+        each rejected try (up to ``max_retry_every``; reset by an accepted one): a long loss
+        costs a detection now and then, not every frame
         ─► the detector on the frame (``jaxhand.detect``,
         the subject's shape, the motion of the last frames as the cue to the moving hand)
         ─► of its detections the one of lowest score + (distance of its palm from the last
@@ -64,7 +65,7 @@ class LossMonitor:
         self.config = RecoveryConfig() if config is None else config
         self.poor_run = 0
         self.lost = False
-        self.since_try = 0
+        self.since_try = self.config.max_retry_every  # the first loss is tried at once
         self.interval = self.config.retry_every
         self.last_good_palm: np.ndarray | None = None
         self.depths: collections.deque = collections.deque(maxlen=self.config.motion_frames)
@@ -80,20 +81,19 @@ class LossMonitor:
         if not poor and palm is not None:
             self.last_good_palm = np.asarray(palm, float)
         self.poor_run = self.poor_run + 1 if poor else 0
-        if self.poor_run >= self.config.lost_after and not self.lost:
-            self.lost, self.interval = True, self.config.retry_every
-            self.since_try = self.interval  # try at once
+        self.since_try += 1
+        if self.poor_run >= self.config.lost_after:
+            self.lost = True
         elif not poor:
             self.lost = False
         return self.lost
 
     def due(self) -> bool:
-        """Whether a re-detection is due on this frame (lost, recovery on, the retry interval
-        passed since the last try); counts the frame."""
-        if not (self.lost and self.config.enabled):
-            return False
-        self.since_try += 1
-        if self.since_try >= self.interval:
+        """Whether a re-detection is due on this frame: lost, recovery on, and the retry
+        interval passed since the last try (counted over all frames, lost or not, so that a
+        hand that flickers between poor and fair frames costs no more detections than one
+        lost for good)."""
+        if self.lost and self.config.enabled and self.since_try >= self.interval:
             self.since_try = 0
             return True
         return False
@@ -111,7 +111,7 @@ class LossMonitor:
 
     def recovered(self, palm=None) -> None:
         """The hand was found again (at ``palm``): the poor run ends."""
-        self.poor_run, self.lost, self.since_try = 0, False, 0
+        self.poor_run, self.lost = 0, False
         self.interval = self.config.retry_every
         if palm is not None:
             self.last_good_palm = np.asarray(palm, float)
@@ -134,7 +134,8 @@ class LossMonitor:
         """Account an already tracked frame as :meth:`jaxhand.tracker.Tracker.step` did (a
         resumed run), from what its quality.csv row says and its palm centre (3,) mm."""
         self.observe(depth_mm)
-        if reinitialised:
+        if reinitialised:  # the frame was lost, a detection tried and accepted
+            self.since_try = 0
             self.recovered(palm)
             return
         self.update(score, no_data, palm)

@@ -21,7 +21,7 @@ def test_a_run_of_poor_frames_is_a_loss_and_one_good_frame_ends_it():
     m = LossMonitor(RecoveryConfig(poor_score=0.6, lost_after=3, retry_every=2))
     assert [m.update(s) for s in (0.7, 0.2, 0.7, 0.9)] == [False, False, False, False]
     assert m.update(float("nan")) is True  # the third poor frame in a row (NaN is poor)
-    assert m.due()  # at once on the frame of the loss, then every retry_every frames
+    assert m.due()  # at once on the first loss, then every retry_every frames
     m.update(0.8)
     assert not m.due()
     m.update(0.8, no_data=True)
@@ -29,6 +29,10 @@ def test_a_run_of_poor_frames_is_a_loss_and_one_good_frame_ends_it():
     m.rejected()  # nothing better found: the next try waits 4 frames, then 8
     assert [(m.update(0.8), m.due())[1] for _ in range(4)] == [False, False, False, True]
     assert m.update(0.3) is False and not m.due()  # the tracker found its own way back
+    m.rejected()  # a flickering hand: a new loss waits for the interval (8) since the last try
+    assert [(m.update(0.9), m.due())[1] for _ in range(7)] == [False] * 6 + [True]
+    m.recovered()
+    assert m.interval == 2 and not m.lost
     off = LossMonitor(RecoveryConfig(enabled=False, lost_after=1))
     assert off.update(0.9) and not off.due()  # flagged, never re-detected
 
