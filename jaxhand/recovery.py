@@ -11,8 +11,9 @@
         ─► of its detections the one of lowest score + (distance of its palm from the last
         well-fitting palm) / ``near_mm`` (a hand does not jump across the scene while lost;
         the other hand, the forearm or the head may fit a hand model as well as the hand)
-        ─► accepted only when its score is itself good (below ``poor_score``) and better than
-        the tracked pose's by ``margin``; the tracker then steps the frame again from it
+        ─► accepted only when its score is itself good (below ``poor_score``) and that cost
+        lower than the tracked pose's score by ``margin``; the tracker then steps the frame
+        again from it
 
 A tracked pose that slid off the hand explains little of the hand's pixels and puts model where
 the silhouette is not, so the two shares (each 0 … 1) that judge a detection also judge the
@@ -98,12 +99,17 @@ class LossMonitor:
             return True
         return False
 
-    def accepts(self, detected_score: float, tracked_score: float) -> bool:
-        """Whether a detection of ``detected_score`` replaces a tracked pose of
-        ``tracked_score`` (module doc)."""
+    def accepts(
+        self, detected_score: float, tracked_score: float, cost: float | None = None
+    ) -> bool:
+        """Whether a detection of ``detected_score`` (and :meth:`cost`, the score with the
+        distance prior; default the score) replaces a tracked pose of ``tracked_score``: the
+        detection itself good, and its cost lower than the tracked score by ``margin`` (a
+        detection across the scene must explain the frame much better than the tracked pose)."""
         c = self.config
+        cost = detected_score if cost is None else cost
         tracked = tracked_score if np.isfinite(tracked_score) else np.inf
-        return bool(detected_score <= c.poor_score and detected_score + c.margin < tracked)
+        return bool(detected_score <= c.poor_score and cost + c.margin < tracked)
 
     def rejected(self) -> None:
         """A re-detection found nothing better: the next waits twice as long."""
@@ -116,19 +122,20 @@ class LossMonitor:
         if palm is not None:
             self.last_good_palm = np.asarray(palm, float)
 
+    def cost(self, detection) -> float:
+        """A detection's score plus the distance of its palm from the last well-fitting palm
+        over ``near_mm`` (module doc)."""
+        if self.last_good_palm is None:
+            return float(detection.score)
+        palm = np.asarray(detection.parts.centre)[0]
+        return float(
+            detection.score + np.linalg.norm(palm - self.last_good_palm) / self.config.near_mm
+        )
+
     def choose(self, found):
-        """The detection to try of ``found`` (``jaxhand.detect.Detection`` list; module doc),
-        or None."""
-        if not found:
-            return None
-
-        def cost(d):
-            if self.last_good_palm is None:
-                return d.score
-            palm = np.asarray(d.parts.centre)[0]
-            return d.score + np.linalg.norm(palm - self.last_good_palm) / self.config.near_mm
-
-        return min(found, key=cost)
+        """The detection of lowest :meth:`cost` of ``found`` (``jaxhand.detect.Detection``
+        list), or None."""
+        return min(found, key=self.cost) if found else None
 
     def replay(self, depth_mm, score: float, no_data: bool, reinitialised: bool, palm) -> None:
         """Account an already tracked frame as :meth:`jaxhand.tracker.Tracker.step` did (a

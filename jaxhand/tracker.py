@@ -328,7 +328,8 @@ class Tracker:
         reinitialised = False
         if monitor.due():
             found = monitor.choose(self._redetect(frame))
-            if found is not None and monitor.accepts(found.score, result.quality["fit_score"]):
+            tracked = result.quality["fit_score"]
+            if found is not None and monitor.accepts(found.score, tracked, monitor.cost(found)):
                 new_state, result = self._track_frame(
                     HandState.from_pose(found.pose, self.shape), frame, position
                 )

@@ -42,6 +42,24 @@ def test_a_detection_is_accepted_only_when_good_and_better_by_the_margin():
     assert m.accepts(0.3, 0.9) and m.accepts(0.3, float("nan"))
     assert not m.accepts(0.85, 1.5)  # itself poor
     assert not m.accepts(0.3, 0.35)  # not better by the margin
+    assert not m.accepts(0.1, 0.5, cost=0.1 + 400.0 / m.config.near_mm)  # 400 mm away
+
+
+def test_of_the_detections_the_one_near_the_last_good_palm_is_tried():
+    import types
+
+    m = LossMonitor(RecoveryConfig(near_mm=500.0))
+
+    def det(x, score):
+        centre = np.zeros((16, 3))
+        centre[0] = (x, 0.0, 800.0)
+        return types.SimpleNamespace(score=score, parts=types.SimpleNamespace(centre=centre))
+
+    near, far = det(20.0, 0.2), det(400.0, 0.1)
+    assert m.choose([far, near]) is far  # no palm known yet: the best score
+    m.update(0.1, palm=(0.0, 0.0, 800.0))
+    assert m.choose([far, near]) is near and m.cost(far) == pytest.approx(0.1 + 400.0 / 500.0)
+    assert m.choose([]) is None
 
 
 def test_the_replay_of_a_run_leaves_the_monitor_as_the_run_did():
