@@ -1,61 +1,18 @@
-"""Optional colour start: MediaPipe's 21 hand landmarks lifted to 3D by the depth (issue 27).
+"""Optional colour start: MediaPipe's 21 hand landmarks lifted to 3D by the depth.
 
-``colour_start(frame, intr)`` runs MediaPipe's hand landmarker on ``frame.color``, lifts the
-landmarks to camera-frame millimetres with ``frame.depth_mm`` and returns an ``init.json``-like
-dict (``frame``, ``keypoints_mm``, ``hand``, ``detected``), the same keys as
-``Tracker.detect_start``; ``Tracker.state_from_keypoints`` (``fit.fit_keypoints``) then fits the
-kinematic hand to it. ``colour_keypoints`` gives the (21, 3) keypoints alone. Package
-``mediapipe`` is an optional extra (``pip install jaxhand[mediapipe]``); without it, without a
-model file or without colour registered to depth, :class:`ColourUnavailable` says so in one line
-and the caller falls back to the depth-only detector.
-
-Landmark order: MediaPipe's ``HandLandmark`` order (WRIST, THUMB_CMC, THUMB_MCP, THUMB_IP,
-THUMB_TIP, INDEX_FINGER_MCP … PINKY_TIP) is ours (DESIGN.md) name for name, pinky = little:
-:data:`MEDIAPIPE_TO_OURS` is the identity, kept as an explicit table and checked by the tests
-against both name lists.
-
-Model file: ``model_path``, else the environment variable ``JAXHAND_MEDIAPIPE_MODEL``, else one
-bundled with the installed ``mediapipe`` (a ``hand_landmarker.task`` inside the package, or the
-legacy ``modules/palm_detection/palm_detection_full.tflite`` + ``modules/hand_landmark/
-hand_landmark_full.tflite`` that mediapipe ≤ 0.10.21 ships; the 1.x wheels ship neither). A path
-may be a ``.task`` bundle, or a folder holding one or holding the two ``.tflite`` models (bundled
-into a ``.task`` in memory). Nothing is ever downloaded.
-
-Lifting (:func:`lift_landmarks`, plain NumPy):
-
-1. each landmark's surface depth is the median of the valid depth (> 0) in a small window around
-   its pixel (``window_mm`` across at the hand's depth, the median of first looks through 3×3
-   windows), counting only the window's front-most surface (samples within ``front_mm`` of its
-   20th percentile), so a landmark on a finger's edge keeps the finger, not the background;
-   a surface more than ``max_spread_mm`` from the hand's depth is rejected;
-2. the joint lies inside the finger, not on its skin: each point is pushed back along its viewing
-   ray by the part's radius (:func:`surface_offsets`: a finger joint or tip by the radius of the
-   part it starts or ends, the wrist and the finger MCPs by half the palm's thickness, since they
-   lie in the palm's mid-plane, the thumb CMC by the thumb metacarpal's radius);
-3. MediaPipe's relative depth of each landmark (its world landmarks' z, metric; else its
-   normalised z, which has the scale of x) is mapped to the measured joint depths by a robust
-   line fit, depth ≈ a · relative + b with 0 ≤ a ≤ ``max_scale`` (least squares, refitted on the
-   points within 2 × then 1 × ``tolerance_mm``): MediaPipe's depth has the right order but not
-   the right scale (on the hmodel frames a is 0.25 to 0.6: it bends a flat hand towards the
-   camera). A measured landmark more than ``tolerance_mm`` from the line is rejected: an
-   occluder in front of it (a fingertip curled behind the palm, another finger) or the
-   background behind it (a landmark just off the silhouette); with fewer than 6 landmarks on
-   the line nothing is rejected nor filled;
-4. rejected and depthless landmarks are placed on their viewing ray at the predicted depth, so a
-   hidden joint lies behind what hides it (it was rejected for being more than ``tolerance_mm``
-   behind the surface seen there); ``fill=False`` leaves them NaN instead
-   (``fit.fit_keypoints`` ignores NaN rows, but needs the wrist and the index, middle and
-   little MCPs). ``Lifted.measured`` / ``Lifted.filled`` say which is which.
-
-Handedness: MediaPipe's label (Tasks API) names the subject's hand in an unmirrored camera image
-(checked on the hmodel RealSense frames, a right hand: "Right" on all 11); ``mirrored=True``
-swaps it for selfie-style mirrored images. ``hand=`` picks that hand when MediaPipe finds two,
-and refuses a hand surely labelled the other way (score ≥ ``SURE_LABEL``): pass the tracked
-hand, since a scene often shows both.
-
-Colour channels: ``channels="rgb"`` (the ``Frame`` contract); ``"bgr"`` for colour stored
-swapped (the hmodel frames' ``color.png`` is: a blue hand as read); ``"auto"`` (default) runs
-both orders when the first finds no confident hand and keeps the better.
+``colour_start(frame, intr)`` runs MediaPipe's hand landmarker on ``frame.color`` (registered to
+depth), lifts the landmarks to camera-frame mm with ``frame.depth_mm`` and returns an
+``init.json``-like dict, the keys of ``Tracker.detect_start``; ``colour_keypoints`` gives the
+(21, 3) keypoints alone. MediaPipe's landmark order is ours (:data:`MEDIAPIPE_TO_OURS`, the
+identity, kept explicit). Lifting (:func:`lift_landmarks`, plain NumPy): each landmark's depth is
+the front-most surface in a small window, pushed back along the ray by the part's radius (joints
+lie inside the finger); MediaPipe's relative depth, line-fitted to the measured depths, rejects
+occluded landmarks and places them and depthless ones on their rays. Model file: ``model_path``,
+else ``$JAXHAND_MEDIAPIPE_MODEL``, else one bundled with ``mediapipe``; nothing is downloaded.
+Without ``mediapipe`` (``pip install jaxhand[mediapipe]``), a model or registered colour,
+:class:`ColourUnavailable` says so in one line. ``hand=`` picks the tracked hand and refuses one
+surely labelled the other way; ``channels="auto"`` also tries swapped colour channels. The
+method's details and measurements: ``docs/colour_start.md``.
 """
 
 from __future__ import annotations
