@@ -47,7 +47,7 @@ def worlds(suite: str):
     out = []
     for entry in manifest(suite)["recordings"]:
         world = World.from_dict(entry["world"])
-        if world != World.draw(world.seed):
+        if not world.matches(World.draw(world.seed)):
             raise SystemExit(
                 f"{suite} seed {world.seed}: World.draw no longer gives the "
                 "manifest's factors; rewrite the manifest (--write) on purpose"

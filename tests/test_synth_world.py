@@ -1,6 +1,7 @@
 """Randomised worlds: drawn from a seed, within their ranges, written deterministically; the
 committed suite manifests are what ``World.draw`` gives."""
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -19,6 +20,9 @@ def test_a_seed_draws_the_same_world_and_the_manifest_round_trips():
     a, b = World.draw(7), World.draw(7)
     assert a == b and World.from_dict(json.loads(json.dumps(a.to_dict()))) == a
     assert World.draw(8) != a
+    # a last-bit difference between NumPy builds matches; another draw does not
+    nudged = dataclasses.replace(a, speed=float(np.nextafter(a.speed, 9.0)))
+    assert nudged != a and nudged.matches(a) and not World.draw(8).matches(a)
     with pytest.raises(ValueError):
         World.from_dict({**a.to_dict(), "colour_of_the_sky": "blue"})
 

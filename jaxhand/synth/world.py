@@ -18,6 +18,7 @@ workspace's centre, in mm, and never nearer than the sensor's range allows.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from pathlib import Path
 
@@ -133,6 +134,20 @@ class World:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    def matches(self, other: World, rtol: float = 1e-12) -> bool:
+        """The same factors, floats equal to ``rtol``: NumPy builds may differ in the last bit
+        of a value drawn through a transcendental function (a speed, an angle)."""
+
+        def same(a, b):
+            if isinstance(a, float) or isinstance(b, float):
+                return math.isclose(a, b, rel_tol=rtol, abs_tol=rtol)
+            if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+                return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
+            return a == b
+
+        x, y = self.to_dict(), other.to_dict()
+        return x.keys() == y.keys() and all(same(x[k], y[k]) for k in x)
 
     @classmethod
     def from_dict(cls, d: dict) -> World:
