@@ -19,9 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhand.refine.parameters import DIGIT_FREE, THUMB_DISTAL, open_angles
+from jaxhand.refine.parameters import DIGIT_FREE, THUMB_DISTAL, flexion_index
 
-__all__ = ["digit_swaps", "flexion_levels", "pick", "whole_pose"]
+__all__ = ["digit_swaps", "flexion_levels", "pick", "sequential", "whole_pose"]
 
 
 def pick(m, a, b):
@@ -29,20 +29,31 @@ def pick(m, a, b):
     return jax.tree.map(lambda x, y: jnp.where(m, y, x), a, b)
 
 
-def keep_better(cost, start, best, cand, allowed=True):
-    """(start, its cost) with ``cand`` in its place where allowed and of lower cost."""
-    cc = cost(cand)
-    better = (cc < best) & allowed
-    return pick(better, start, cand), jnp.where(better, cc, best)
+def _mask(index) -> np.ndarray:
+    """(21,) bool: the free angles ``index``."""
+    m = np.zeros(21, bool)
+    m[np.asarray(index)] = True
+    return m
 
 
-def per_digit(cost, start, best, candidate, skip=None):
-    """Each digit in turn (but the ``skip`` ones): keep candidate(start, digit) where it lowers
-    the cost; (start, its cost), ``best`` the cost of ``start`` (None: unknown)."""
+def sequential(cost, start, best, masks, targets, allowed):
+    """Each candidate in turn, kept where it lowers the cost: candidate k is ``start`` with the
+    free angles ``masks[k]`` (K, 21) set to ``targets[k]`` (K, 21), tried where ``allowed[k]``
+    (K,). Later candidates start from what the earlier ones kept. A ``lax.scan``, so the
+    objective is compiled once for all K candidates. (start, its cost); ``best`` the cost of
+    ``start`` (None: unknown)."""
     best = cost(start) if best is None else best
-    for digit in range(5):
-        allowed = True if skip is None else ~skip[digit]
-        start, best = keep_better(cost, start, best, candidate(start, digit), allowed)
+
+    def step(carry, cand):
+        p, c = carry
+        mask, target, ok = cand
+        q = dict(p, angles=jnp.where(mask, target, p["angles"]))
+        cq = cost(q)
+        better = (cq < c) & ok
+        return (pick(better, p, q), jnp.where(better, cq, c)), None
+
+    xs = (jnp.asarray(masks), jnp.asarray(targets, jnp.float32), jnp.asarray(allowed))
+    (start, best), _ = jax.lax.scan(step, (start, best), xs)
     return start, best
 
 
@@ -50,41 +61,37 @@ def whole_pose(cost, from_max_sum, c0, previous, move=None):
     """Step 1: (start, whether it is the previous pose) — the lowest in cost of the max-sum
     result (cost ``c0``), the ``previous`` pose and, given the motion model's ``move`` (the
     palm's predicted and previous centres, (3,) mm each), the previous pose moved by it."""
-    c_other = cost(previous)
+    if move is None:
+        c_other = cost(previous)
+    else:  # the previous pose where the motion model puts it (same angles), costed together
+        moved = dict(previous, wrist=previous["wrist"] + move[0] - move[1])
+        both = jax.tree.map(lambda a, b: jnp.stack([a, b]), previous, moved)
+        c_other, c_moved = jax.vmap(cost)(both)
     use_prev = c_other < c0
     start = pick(use_prev, from_max_sum, previous)
-    if move is not None:  # the previous pose where the motion model puts it (same angles)
-        moved = dict(previous, wrist=previous["wrist"] + move[0] - move[1])
-        use_moved = cost(moved) < jnp.minimum(c0, c_other)
+    if move is not None:
+        use_moved = c_moved < jnp.minimum(c0, c_other)
         start, use_prev = pick(use_moved, start, moved), use_prev | use_moved
     return start, use_prev
 
 
 def digit_swaps(cost, start, best, alt_angles):
     """Step 2: each digit's angles from ``alt_angles`` (21,) where that lowers the cost."""
-
-    def from_other(p, digit):
-        idx = np.asarray(DIGIT_FREE[digit])
-        return dict(p, angles=p["angles"].at[idx].set(alt_angles[idx]))
-
-    return per_digit(cost, start, best, from_other)
+    masks = np.stack([_mask(DIGIT_FREE[d]) for d in range(5)])
+    targets = jnp.broadcast_to(alt_angles, (5, 21))
+    return sequential(cost, start, best, masks, targets, np.ones(5, bool))
 
 
 def flexion_levels(cost, start, best, search, skip=None):
     """Step 3: each digit (but the ``skip`` ones, (5,) bool) at each of ``search.levels``, then,
     with ``search.thumb_distal``, the thumb's MCP and IP alone at each level."""
-    for level in search.levels:
-        start, best = per_digit(
-            cost,
-            start,
-            best,
-            lambda p, digit, level=level: dict(p, angles=open_angles(p["angles"], digit, level)),
-            skip,
-        )
+    digits = [d for _ in search.levels for d in range(5)]
+    masks = [_mask(flexion_index(d)) for d in digits]
+    levels = [lv for lv in search.levels for _ in range(5)]
     if search.thumb_distal:  # then the thumb's MCP and IP alone, its CMC kept
-        best = cost(start) if best is None else best
-        allowed = True if skip is None else ~skip[0]
-        for level in search.levels:
-            cand = dict(start, angles=start["angles"].at[THUMB_DISTAL].set(level))
-            start, best = keep_better(cost, start, best, cand, allowed)
-    return start, best
+        digits += [0] * len(search.levels)
+        masks += [_mask(THUMB_DISTAL)] * len(search.levels)
+        levels += list(search.levels)
+    targets = np.asarray(levels, np.float32)[:, None] * np.ones((1, 21), np.float32)
+    allowed = jnp.ones(len(digits), bool) if skip is None else ~skip[np.asarray(digits)]
+    return sequential(cost, start, best, np.stack(masks), targets, allowed)
