@@ -102,15 +102,28 @@ class HandShape(eqx.Module):
     ``lengths`` (16,): palm length (wrist to the middle finger's MCP) then each phalanx;
     ``radii`` (16,): cylinder radius of each phalanx (index 0 unused); ``palm_axes`` (3,):
     semi-axes of the palm ellipsoid; ``attachments`` (5, 3): joint point of each finger's first
-    part in the palm frame, relative to the palm's centre; ``handedness``: "right" or "left".
-    Build one with :meth:`default`; the arrays can be traced (calibration, refinement).
+    part in the palm frame, relative to the palm's centre; ``side`` () +1 for a right hand, -1
+    for a left one (the sign of abduction and twist): an array, not a static field, so that one
+    compilation serves both hands. Build one with :meth:`default` (or with ``handedness``,
+    "right" or "left"); the arrays can be traced (calibration, refinement).
     """
 
     lengths: jax.Array
     radii: jax.Array
     palm_axes: jax.Array
     attachments: jax.Array
-    handedness: str = eqx.field(static=True, default="right")
+    side: jax.Array
+
+    def __init__(self, lengths, radii, palm_axes, attachments, handedness="right", side=None):
+        if side is None:
+            if handedness not in ("right", "left"):
+                raise ValueError(f"handedness must be 'right' or 'left', got {handedness!r}")
+            side = 1.0 if handedness == "right" else -1.0
+        self.lengths = lengths
+        self.radii = radii
+        self.palm_axes = palm_axes
+        self.attachments = attachments
+        self.side = jnp.asarray(side, jnp.float32)
 
     @classmethod
     def default(
@@ -160,9 +173,9 @@ class HandShape(eqx.Module):
         )
 
     @property
-    def side(self) -> float:
-        """+1 for a right hand, -1 for a left hand (the sign of abduction and twist)."""
-        return 1.0 if self.handedness == "right" else -1.0
+    def handedness(self) -> str:
+        """The hand, "right" or "left", read from ``side`` (on the host: not inside ``jit``)."""
+        return "right" if float(self.side) > 0 else "left"
 
     def scaled(self, factor) -> HandShape:
         """The same proportions, every size multiplied by ``factor``."""
