@@ -215,8 +215,8 @@ def _cmd_track(args: argparse.Namespace) -> int:
     if problem:
         raise _Refused(problem)
     run = track_recording(rec, args.out, config=config, resume=args.resume, stop=args.frames,
-                          progress=not args.quiet, hand=args.hand,
-                          overwrite=args.overwrite)  # fmt: skip
+                          progress=not args.quiet, hand=args.hand, overwrite=args.overwrite,
+                          colour_model=args.colour_model)  # fmt: skip
     t = run["timings"]
     print(
         f"tracked {run['frames_done']}/{run['n_frames']} frames of {args.recording} -> {args.out}"
@@ -478,6 +478,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--skip-bad-frames",
         action="store_true",
         help="track past unreadable frames (flagged in quality.csv, pose kept)",
+    )
+    tr.add_argument(
+        "--colour-model",
+        default=None,
+        metavar="PATH",
+        help="without init.json, start from MediaPipe's landmarks on the colour image (as "
+        "jaxhand init --colour-model); the depth detector when it cannot",
     )
     _add_tracking_options(tr, None)
     _add_camera_options(tr)

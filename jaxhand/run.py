@@ -231,6 +231,7 @@ def track_recording(
     hand: str | None = None,
     overwrite: bool = False,
     on_error: str = "raise",
+    colour_model=None,
 ) -> dict:
     """Track ``recording`` (a path or an open ``Recording``) into the folder ``out``.
 
@@ -243,9 +244,10 @@ def track_recording(
     :func:`choose_hand`).
     ``on_error="skip"`` (for a path) tracks past unreadable frames: such a frame has no data,
     keeps the pose, and is flagged in quality.csv (``no_data``, ``frame_flags`` unreadable).
-    Returns the run summary also written to ``run.json``, with its ``health``
-    (:func:`run_health`). A recording that cannot be read stops the run with a clear error,
-    keeping every result written so far.
+    Without init.json the start is detected (``Tracker.detect_start``; from MediaPipe's
+    landmarks with ``colour_model``, a model path or True). Returns the run summary also
+    written to ``run.json``, with its ``health`` (:func:`run_health`). A recording that cannot
+    be read stops the run with a clear error, keeping every result written so far.
     """
     if stop is not None and int(stop) < 1:
         raise ValueError(f"the number of frames to track must be at least 1, got {stop}")
@@ -286,7 +288,8 @@ def track_recording(
             print(f"{rec.path}: no init.json: detecting the hand in the first frame "
                   "(jaxhand init writes the start, with a picture to check)",
                   file=sys.stderr)  # fmt: skip
-        start_init = tracker.detect_start(rec, either_hand=side_source == "default")
+        start_init = tracker.detect_start(rec, either_hand=side_source == "default",
+                                          colour_model=colour_model)  # fmt: skip
         if start_init["hand"] != side or side_source == "default":
             side, side_source = start_init["hand"], "detected"
             tracker.shape = H.HandShape.default(handedness=side)

@@ -210,9 +210,13 @@ def test_without_init_json_the_start_is_detected_and_tracked(rec, tmp_path, caps
     shutil.copytree(rec, bare)
     (bare / "init.json").unlink()
     out = tmp_path / "r"
-    assert main(["track", str(bare), "--out", str(out), *FAST]) == 0
+    # a colour model that cannot run (no file there, perhaps no mediapipe) falls back to depth
+    missing = ["--colour-model", str(tmp_path / "none.task")]
+    assert main(["track", str(bare), "--out", str(out), *missing, *FAST]) == 0
+    assert "the depth detector starts instead" in capsys.readouterr().err
     run = json.loads((out / "run.json").read_text())
     assert run["hand_source"] == "detected" and run["start"]["detected"]["n_points"] > 0
+    assert run["start"]["detected"].get("source") != "mediapipe"
     assert np.load(out / "keypoints.npy").shape == (3, 21, 3)
     # jaxhand init writes the same start, with its picture
     capsys.readouterr()
