@@ -397,7 +397,12 @@ def _add_camera_options(
 def build_parser() -> argparse.ArgumentParser:
     from jaxhand import __version__
 
-    p = argparse.ArgumentParser(prog="jaxhand", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="jaxhand",
+        description=__doc__.splitlines()[0],
+        epilog="Compiled kernels are kept in ~/.cache/jaxhand/xla, so only a configuration's "
+        "first run compiles them; JAXHAND_CACHE_DIR=PATH moves the cache, =off turns it off.",
+    )
     p.add_argument("--version", action="version", version=f"jaxhand {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -548,8 +553,11 @@ def _message(e: BaseException) -> str:
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
+    from jaxhand import compile_cache
+
     args = build_parser().parse_args(argv)
     prefix = f"jaxhand {args.command}"
+    compile_cache.enable()  # before the first compilation
 
     def show(message, category, filename, lineno, file=None, line=None):
         print(f"{prefix}: warning: {message}", file=sys.stderr)

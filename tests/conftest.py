@@ -10,7 +10,13 @@ compile most are queued first, so neither worker is left with a long one at the 
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# every run compiles afresh (tests that count compilations mean what they say) and leaves the
+# user's persistent cache alone; tests/test_compile_cache.py turns it on in a subprocess
+os.environ["JAXHAND_CACHE_DIR"] = "off"
 
 SHARED = {"test_cli_errors": "detector", "test_detect": "detector", "test_recovery": "detector"}
 """Files that share a compilation: their group."""
