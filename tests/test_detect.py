@@ -14,7 +14,7 @@ import pytest
 from jaxhand import hand as H
 from jaxhand.camera import KINECT_V1, backproject
 from jaxhand.detect import detect, hand_candidates
-from jaxhand.detect.candidates import geodesic_distance, motion_map, motion_near
+from jaxhand.detect.candidates import geodesic_distance, motion_candidate, motion_map, motion_near
 from jaxhand.detect.library import LIBRARY, library_angles
 from jaxhand.detect.palm import palm_axes, palm_frames
 from jaxhand.io import open_recording
@@ -138,3 +138,23 @@ def test_a_wall_behind_the_subject_is_not_taken_for_the_table():
     assert cands, "no candidate: the wall was taken for the table"
     ends = [c.tip for c in cands if abs(c.tip[2] - 800.0) < 50.0]
     assert ends and min(abs(t[0] - _grid_points(depth)[215, 419][0]) for t in ends) < 40.0
+
+
+def test_the_motion_candidate_is_where_the_workspace_moves():
+    """A still blob (a face) and a moving one (the hand) in front of a wall: the candidate is
+    the moving blob's centre, not the still one, and not the wall behind the hand where the
+    depth changes most (a hand moving over the floor changes it by metres)."""
+    intr = KINECT_V1
+    depth = np.full((480, 640), 1800.0, np.float32)
+    v, u = np.mgrid[0:480, 0:640]
+    face = (u - 200) ** 2 + (v - 240) ** 2 < 40**2
+    hand = (u - 450) ** 2 + (v - 240) ** 2 < 25**2
+    depth[face], depth[hand] = 900.0, 950.0
+    motion = np.zeros_like(depth)
+    motion[hand] = 30.0
+    motion[((u - 450) ** 2 + (v - 240) ** 2 < 45**2) & ~hand] = 50.0  # the wall around it
+    cand = motion_candidate(motion, depth, intr)
+    rows, cols = np.nonzero(hand)
+    centre = backproject(cols, rows, depth[rows, cols], intr).mean(axis=0)
+    assert cand is not None and np.linalg.norm(cand.palm - centre) < 15.0, (cand, centre)
+    assert motion_candidate(np.zeros_like(depth), depth, intr) is None

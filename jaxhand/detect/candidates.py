@@ -26,8 +26,9 @@ find heads, hands and feet as accumulative geodesic extrema (AGEX). Here, depth-
 A recording adds a cue a single frame lacks: the hand doing the task moves, the head and torso
 much less, the table and walls not at all. :func:`motion_map` is each pixel's depth change over
 a few frames, :func:`motion_near` a candidate's share of it; the detector tries the moving
-candidates first. Which candidate is the hand is then decided by the hand model's fit
-(``jaxhand.detect.search``).
+candidates first. :func:`motion_candidate` adds the place in the workspace where the frame moves
+most, for a hand that is no geodesic extremity (held against the torso, its arm foreshortened).
+Which candidate is the hand is then decided by the hand model's fit (``jaxhand.detect.search``).
 Everything here is host NumPy/OpenCV; units mm, pixels of the full image.
 """
 
@@ -46,6 +47,7 @@ __all__ = [
     "CandidateConfig",
     "geodesic_distance",
     "hand_candidates",
+    "motion_candidate",
     "motion_map",
     "motion_near",
 ]
@@ -255,6 +257,37 @@ def motion_map(depths, clip_mm: float = 50.0, noise_mm: float = 8.0,
     if total is None:
         raise ValueError("motion_map needs at least two frames")
     return total
+
+
+def motion_candidate(motion: np.ndarray, depth_mm: np.ndarray, intr: Intrinsics,
+                     cfg: CandidateConfig | None = None, window_mm: float = 120.0,
+                     palm_mm: float = 80.0) -> Candidate | None:  # fmt: skip
+    """The candidate where the frame moves most: the peak of ``motion`` (H, W) summed over a
+    window of hand size (``window_mm`` across at the depth there) among the workspace pixels
+    of ``depth_mm`` (H, W) mm (module doc, step 1: not the floor behind a moving hand), its
+    palm the mean of the frame's points within ``palm_mm`` of the peak's. A hand that is not a
+    geodesic extremity of the body's surface (held against the torso, its arm pointing at the
+    camera) is still where the frame moves. None when nothing moves there."""
+    cfg = CandidateConfig() if cfg is None else cfg
+    d = _workspaces(np.asarray(depth_mm, np.float32), intr, cfg, np.random.default_rng(0))
+    valid = d > 0
+    if not valid.any() or not np.any(motion[valid] > 0):
+        return None
+    z = float(np.median(d[valid & (motion > 0)]))
+    k = max(3, int(round(window_mm * intr.fx / max(z, 1.0))) | 1)
+    summed = cv2.boxFilter(np.where(valid, motion, 0.0).astype(np.float32), -1, (k, k),
+                           normalize=False)  # fmt: skip
+    summed[~valid] = -1.0
+    r, c = np.unravel_index(np.argmax(summed), summed.shape)
+    if summed[r, c] <= 0:
+        return None
+    p = np.array([(c - intr.cx) * d[r, c] / intr.fx, (r - intr.cy) * d[r, c] / intr.fy, d[r, c]])
+    rows, cols = np.nonzero(valid)
+    zz = d[rows, cols].astype(float)
+    pts = np.stack([(cols - intr.cx) * zz / intr.fx, (rows - intr.cy) * zz / intr.fy, zz], -1)
+    near = np.linalg.norm(pts - p, axis=1) < palm_mm
+    palm = pts[near].mean(axis=0) if near.any() else p
+    return Candidate(tip=p, palm=palm, surface=-1, geodesic_mm=0.0)
 
 
 def motion_near(motion: np.ndarray, depth_mm: np.ndarray, point, intr: Intrinsics,

@@ -25,7 +25,13 @@ import numpy as np
 from jaxhand import evaluate
 from jaxhand import hand as H
 from jaxhand.camera import Intrinsics, backproject, project
-from jaxhand.detect.candidates import Candidate, CandidateConfig, hand_candidates, motion_near
+from jaxhand.detect.candidates import (
+    Candidate,
+    CandidateConfig,
+    hand_candidates,
+    motion_candidate,
+    motion_near,
+)
 from jaxhand.detect.library import LIBRARY, library_angles
 from jaxhand.detect.palm import palm_axes, palm_frames
 from jaxhand.detect.search import detection_objective, score_starts, search_poses
@@ -44,9 +50,10 @@ class DetectConfig:
     tracker's refinement objective as ``search.detection_objective`` widens it), how many
     candidates are scored at their best start (``max_candidates``) and how many of those, the
     best, are solved (``solve_candidates``); with a motion map, only candidates moving at least
-    ``moving_share`` as much as the most moving one. Without a given shape, the best solved
-    candidate is solved again with the default hand scaled by each of ``scales`` (hands differ
-    by ±10 % in length) and the best-scoring size kept."""
+    ``moving_share`` as much as the most moving one; with ``motion_candidate`` (off by
+    default: docs/results.md) the place where the frame moves most is tried too. Without a
+    given shape, the best solved candidate is solved again with the default hand scaled by
+    each of ``scales`` (hands differ by ±10 % in length) and the best-scoring size kept."""
 
     candidates: CandidateConfig = CandidateConfig()
     rolls: int = 8
@@ -60,6 +67,7 @@ class DetectConfig:
     moving_share: float = 0.25
     depth_offset_mm: float = 10.0
     scales: tuple[float, ...] = (0.9, 1.1)
+    motion_candidate: bool = False
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -230,6 +238,9 @@ def detections(
             moves = np.array([motion_near(motion, depth, c.palm, intr) for c in cands])
             order = np.argsort(-moves, kind="stable")
             cands = [cands[k] for k in order if moves[k] >= cfg.moving_share * moves.max()]
+        if motion is not None and cfg.motion_candidate:  # tried first, not a filter's measure
+            moving = motion_candidate(motion, depth, intr, cfg.candidates)
+            cands = ([moving] if moving is not None else []) + cands
         cands = cands[: cfg.max_candidates]
         points = [c.palm for c in cands]
     prepared = []  # stage 1: every candidate scored at its lowest-cost start
