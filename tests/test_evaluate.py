@@ -289,8 +289,14 @@ def test_errors_follow_offsets_and_ignore_translations(t, o):
     np.testing.assert_allclose(moved, err, atol=1e-6)
     g = ev.grade_frames(pred, gt)
     assert list(g) == list(ev.grade_frames(pred + np.asarray(t), gt + np.asarray(t)))
-    if np.linalg.norm(o) <= ev.GOOD_MM:
+    tips = gt[0][np.asarray(H.TIP_KEYPOINTS)]
+    apart = min(np.linalg.norm(a - b) for i, a in enumerate(tips) for b in tips[i + 1 :])
+    # within GOOD_MM, and no tip nearer another finger's true tip than its own (the wrong-finger
+    # criterion: rest pose's neighbouring tips lie ~20 mm apart)
+    if np.linalg.norm(o) <= ev.GOOD_MM and np.linalg.norm(o) < apart / 2:
         assert set(g) == {"GOOD"}
+    if np.linalg.norm(o) > ev.BAD_MM:
+        assert set(g) == {"BAD"}
 
 
 def test_truncated_ellipsoid_degenerate_points():
