@@ -96,6 +96,13 @@ _ATTACH_Z = np.array([-0.15, 0.0, 0.0, 0.0, 0.0])
 _PALM_AXIS_X_FRACTION = 0.75  # ellipsoid semi-axis along x as a fraction of the palm length
 
 
+def _side(handedness: str) -> float:
+    """+1.0 for "right", -1.0 for "left"; ValueError otherwise."""
+    if handedness not in ("right", "left"):
+        raise ValueError(f"handedness must be 'right' or 'left', got {handedness!r}")
+    return 1.0 if handedness == "right" else -1.0
+
+
 class HandShape(eqx.Module):
     """Shape parameters of one subject's hand, in mm (a PyTree of arrays).
 
@@ -115,15 +122,11 @@ class HandShape(eqx.Module):
     side: jax.Array
 
     def __init__(self, lengths, radii, palm_axes, attachments, handedness="right", side=None):
-        if side is None:
-            if handedness not in ("right", "left"):
-                raise ValueError(f"handedness must be 'right' or 'left', got {handedness!r}")
-            side = 1.0 if handedness == "right" else -1.0
+        self.side = jnp.asarray(_side(handedness) if side is None else side, jnp.float32)
         self.lengths = lengths
         self.radii = radii
         self.palm_axes = palm_axes
         self.attachments = attachments
-        self.side = jnp.asarray(side, jnp.float32)
 
     @classmethod
     def default(
@@ -140,8 +143,7 @@ class HandShape(eqx.Module):
         ``lengths`` / ``radii`` override single parts by name, in mm, after scaling, e.g.
         ``HandShape.default(scale=1.1, lengths={"index_proximal": 47.0})``.
         """
-        if handedness not in ("right", "left"):
-            raise ValueError(f"handedness must be 'right' or 'left', got {handedness!r}")
+        side = _side(handedness)
         if not scale > 0 or not hand_length > 0:
             raise ValueError("hand_length and scale must be positive")
         hl = hand_length * scale
@@ -156,7 +158,6 @@ class HandShape(eqx.Module):
                 table[PART_NAMES.index(name)] = value
         breadth, thickness = _BREADTH_FRACTION * hl, _THICKNESS_FRACTION * hl
         palm_len = lens[0]
-        side = 1.0 if handedness == "right" else -1.0
         attach = np.stack(
             [_ATTACH_X * hl * (palm_len / (_LENGTH_FRACTION[0] * hl)) - palm_len / 2,
              side * _ATTACH_Y * breadth,
@@ -169,7 +170,7 @@ class HandShape(eqx.Module):
             radii=jnp.asarray(rads, jnp.float32),
             palm_axes=jnp.asarray(axes, jnp.float32),
             attachments=jnp.asarray(attach, jnp.float32),
-            handedness=handedness,
+            side=side,
         )
 
     @property

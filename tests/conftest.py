@@ -4,8 +4,8 @@ README's test command runs it.
 Each test file is one group, run whole by one worker, so its module fixtures and its jitted
 kernels are made once. Files that compile the same kernel (the default detector on the same
 short recording) share a group. Most of the suite's time is XLA compilation, which runs on
-one core, so two workers on two cores take little more than half the time of one. The groups that
-compile most are queued first, so neither worker is left with a long one at the end.
+one core, so two workers on two cores take little more than half the time of one. The groups
+that compile most are queued first, so neither worker is left with a long one at the end.
 """
 
 from __future__ import annotations

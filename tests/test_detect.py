@@ -14,7 +14,13 @@ import pytest
 from jaxhand import hand as H
 from jaxhand.camera import KINECT_V1, backproject
 from jaxhand.detect import detect, hand_candidates
-from jaxhand.detect.candidates import geodesic_distance, motion_candidate, motion_map, motion_near
+from jaxhand.detect.candidates import (
+    geodesic_distance,
+    motion_candidate,
+    motion_map,
+    motion_near,
+    workspace_depth,
+)
 from jaxhand.detect.library import LIBRARY, library_angles
 from jaxhand.detect.palm import palm_axes, palm_frames
 from jaxhand.io import open_recording
@@ -153,8 +159,9 @@ def test_the_motion_candidate_is_where_the_workspace_moves():
     motion = np.zeros_like(depth)
     motion[hand] = 30.0
     motion[((u - 450) ** 2 + (v - 240) ** 2 < 45**2) & ~hand] = 50.0  # the wall around it
-    cand = motion_candidate(motion, depth, intr)
+    workspace = workspace_depth(depth, intr)
+    cand = motion_candidate(motion, workspace, intr)
     rows, cols = np.nonzero(hand)
     centre = backproject(cols, rows, depth[rows, cols], intr).mean(axis=0)
     assert cand is not None and np.linalg.norm(cand.palm - centre) < 15.0, (cand, centre)
-    assert motion_candidate(np.zeros_like(depth), depth, intr) is None
+    assert motion_candidate(np.zeros_like(depth), workspace, intr) is None

@@ -39,7 +39,7 @@ import dataclasses
 import cv2
 import numpy as np
 
-from jaxhand.camera import Intrinsics
+from jaxhand.camera import Intrinsics, backproject
 from jaxhand.segment.plane import remove_plane
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "motion_candidate",
     "motion_map",
     "motion_near",
+    "workspace_depth",
 ]
 
 
@@ -158,11 +159,15 @@ def _workspace(depth, fit, intr: Intrinsics, cfg: CandidateConfig) -> np.ndarray
     return keep
 
 
-def _workspaces(depth, intr: Intrinsics, cfg: CandidateConfig, rng) -> np.ndarray:
-    """``depth`` with only the workspace above the table kept. The largest plane in view may
-    be a wall or the floor, so of the ``planes`` largest the table is the first whose area
-    (surface facing the camera) is at most ``max_table_m2``; every plane's own pixels go."""
-    rest = depth
+def workspace_depth(depth_mm, intr: Intrinsics, cfg: CandidateConfig | None = None,
+                    rng: np.random.Generator | None = None) -> np.ndarray:  # fmt: skip
+    """``depth_mm`` (H, W) with only the workspace above the table kept (module doc, step 1).
+    The largest plane in view may be a wall or the floor, so of the ``planes`` largest the table
+    is the first whose area (surface facing the camera) is at most ``max_table_m2``; every
+    plane's own pixels go."""
+    cfg = CandidateConfig() if cfg is None else cfg
+    rng = np.random.default_rng(0) if rng is None else rng
+    depth = rest = np.asarray(depth_mm, np.float32)
     table = None
     for _ in range(cfg.planes):
         fit = remove_plane(rest, intr, rng=rng)
@@ -188,12 +193,12 @@ def _holds_a_hand(depth, intr: Intrinsics, cfg: CandidateConfig) -> bool:
 
 
 def hand_candidates(depth_mm: np.ndarray, intr: Intrinsics, cfg: CandidateConfig | None = None,
-                    rng: np.random.Generator | None = None) -> list[Candidate]:  # fmt: skip
-    """The candidate hands of a depth frame (H, W) mm, most protruding first (module doc)."""
+                    rng: np.random.Generator | None = None, *,
+                    workspace: np.ndarray | None = None) -> list[Candidate]:  # fmt: skip
+    """The candidate hands of a depth frame (H, W) mm, most protruding first (module doc);
+    ``workspace`` its :func:`workspace_depth` when the caller has it already."""
     cfg = CandidateConfig() if cfg is None else cfg
-    depth = np.asarray(depth_mm, np.float32)
-    rng = np.random.default_rng(0) if rng is None else rng
-    depth = _workspaces(depth, intr, cfg, rng)
+    depth = workspace_depth(depth_mm, intr, cfg, rng) if workspace is None else workspace
     step = max(1, int(np.ceil(intr.width / cfg.work_width)))
     small = depth[step // 2 :: step, step // 2 :: step]
     cols = (np.arange(small.shape[1]) * step + step // 2).astype(float)
@@ -259,17 +264,17 @@ def motion_map(depths, clip_mm: float = 50.0, noise_mm: float = 8.0,
     return total
 
 
-def motion_candidate(motion: np.ndarray, depth_mm: np.ndarray, intr: Intrinsics,
-                     cfg: CandidateConfig | None = None, window_mm: float = 120.0,
+def motion_candidate(motion: np.ndarray, workspace: np.ndarray, intr: Intrinsics,
+                     window_mm: float = 120.0,
                      palm_mm: float = 80.0) -> Candidate | None:  # fmt: skip
     """The candidate where the frame moves most: the peak of ``motion`` (H, W) summed over a
-    window of hand size (``window_mm`` across at the depth there) among the workspace pixels
-    of ``depth_mm`` (H, W) mm (module doc, step 1: not the floor behind a moving hand), its
-    palm the mean of the frame's points within ``palm_mm`` of the peak's. A hand that is not a
-    geodesic extremity of the body's surface (held against the torso, its arm pointing at the
-    camera) is still where the frame moves. None when nothing moves there."""
-    cfg = CandidateConfig() if cfg is None else cfg
-    d = _workspaces(np.asarray(depth_mm, np.float32), intr, cfg, np.random.default_rng(0))
+    window of hand size (``window_mm`` across at the depth there) among the pixels of
+    ``workspace`` (H, W) mm, a frame's :func:`workspace_depth` (not the floor behind a moving
+    hand), its palm the mean of the workspace's points within ``palm_mm`` of the peak's. A
+    hand that is not a geodesic extremity of the body's surface (held against the torso, its
+    arm pointing at the camera) is still where the frame moves. None when nothing moves
+    there."""
+    d = np.asarray(workspace, np.float32)
     valid = d > 0
     if not valid.any() or not np.any(motion[valid] > 0):
         return None
@@ -281,10 +286,9 @@ def motion_candidate(motion: np.ndarray, depth_mm: np.ndarray, intr: Intrinsics,
     r, c = np.unravel_index(np.argmax(summed), summed.shape)
     if summed[r, c] <= 0:
         return None
-    p = np.array([(c - intr.cx) * d[r, c] / intr.fx, (r - intr.cy) * d[r, c] / intr.fy, d[r, c]])
+    p = backproject(c, r, d[r, c], intr)
     rows, cols = np.nonzero(valid)
-    zz = d[rows, cols].astype(float)
-    pts = np.stack([(cols - intr.cx) * zz / intr.fx, (rows - intr.cy) * zz / intr.fy, zz], -1)
+    pts = backproject(cols, rows, d[rows, cols], intr)
     near = np.linalg.norm(pts - p, axis=1) < palm_mm
     palm = pts[near].mean(axis=0) if near.any() else p
     return Candidate(tip=p, palm=palm, surface=-1, geodesic_mm=0.0)

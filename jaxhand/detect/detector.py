@@ -31,6 +31,7 @@ from jaxhand.detect.candidates import (
     hand_candidates,
     motion_candidate,
     motion_near,
+    workspace_depth,
 )
 from jaxhand.detect.library import LIBRARY, library_angles
 from jaxhand.detect.palm import palm_axes, palm_frames
@@ -233,13 +234,14 @@ def detections(
         cands = [None]
         points = [np.asarray(hand_point, float)]
     else:
-        cands = hand_candidates(depth, intr, cfg.candidates)
+        workspace = workspace_depth(depth, intr, cfg.candidates)
+        cands = hand_candidates(depth, intr, cfg.candidates, workspace=workspace)
         if motion is not None and cands:
             moves = np.array([motion_near(motion, depth, c.palm, intr) for c in cands])
             order = np.argsort(-moves, kind="stable")
             cands = [cands[k] for k in order if moves[k] >= cfg.moving_share * moves.max()]
         if motion is not None and cfg.motion_candidate:  # tried first, not a filter's measure
-            moving = motion_candidate(motion, depth, intr, cfg.candidates)
+            moving = motion_candidate(motion, workspace, intr)
             cands = ([moving] if moving is not None else []) + cands
         cands = cands[: cfg.max_candidates]
         points = [c.palm for c in cands]
