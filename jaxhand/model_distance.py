@@ -16,7 +16,7 @@ import numpy as np
 
 from jaxhand import hand as H
 
-__all__ = ["OUTLIER_MM", "model_distance", "outlier_share"]
+__all__ = ["OUTLIER_MM", "model_distance", "outlier_share", "part_distances"]
 
 OUTLIER_MM = 5.0
 
@@ -83,25 +83,30 @@ def _tip_sdf(q: np.ndarray, half: float, rho: float) -> np.ndarray:
     return np.where(q[:, 0] > s1, cap, cyl)
 
 
-def model_distance(points, parts: H.PartPoses, shape: H.HandShape) -> np.ndarray:
-    """(N,) signed distance (mm) of camera-frame points (N, 3) to the tracker's hand model:
-    min over the 16 parts of each part's exact signed distance (negative inside)."""
+def part_distances(points, parts: H.PartPoses, shape: H.HandShape) -> np.ndarray:
+    """(N, 16) signed distance (mm) of camera-frame points (N, 3) to each of the 16 parts
+    (negative inside): the palm a truncated ellipsoid, the distal parts capped cylinders."""
     p = np.asarray(points, float).reshape(-1, 3)
     c = np.asarray(parts.centre, float)
     R = np.asarray(parts.rotation, float)
     L = np.asarray(shape.lengths, float)
     rho = np.asarray(shape.radii, float)
-    best = np.full(len(p), np.inf)
+    out = np.empty((len(p), H.N_PARTS))
     for i in range(H.N_PARTS):
         q = (p - c[i]) @ R[i]  # local coordinates R^T (p - c)
         if i == 0:
-            d = _truncated_ellipsoid_sdf(q, np.asarray(shape.palm_axes, float), L[0] / 2)
+            out[:, i] = _truncated_ellipsoid_sdf(q, np.asarray(shape.palm_axes, float), L[0] / 2)
         elif i in H.DISTAL_PARTS:
-            d = _tip_sdf(q, L[i] / 2, rho[i])
+            out[:, i] = _tip_sdf(q, L[i] / 2, rho[i])
         else:
-            d = _cylinder_sdf(q, L[i] / 2, rho[i])
-        best = np.minimum(best, d)
-    return best
+            out[:, i] = _cylinder_sdf(q, L[i] / 2, rho[i])
+    return out
+
+
+def model_distance(points, parts: H.PartPoses, shape: H.HandShape) -> np.ndarray:
+    """(N,) signed distance (mm) of camera-frame points (N, 3) to the tracker's hand model:
+    min over the 16 parts of each part's exact signed distance (negative inside)."""
+    return part_distances(points, parts, shape).min(axis=1)
 
 
 def outlier_share(points, parts: H.PartPoses, shape: H.HandShape, threshold_mm=OUTLIER_MM):

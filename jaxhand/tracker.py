@@ -26,10 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhand import evaluate, fit
+from jaxhand import confidence, evaluate, fit
 from jaxhand import hand as H
 from jaxhand.camera import Intrinsics, backproject
 from jaxhand.detect.detector import off_silhouette
+from jaxhand.model_distance import part_distances
 from jaxhand.recovery import LossMonitor
 from jaxhand.segment import Segmenter
 from jaxhand.segment.ball import BallMemory
@@ -125,7 +126,8 @@ class FrameResult:
     of ``QUALITY_COLUMNS``; ``flags`` the names of the flags that are set; ``ball`` (4,) the
     reaching task's ball (centre, radius; NaN before one is seen) and ``ball_seen`` whether
     this frame showed it (else it is remembered: where it was, or moved with the hand holding
-    it, ``quality["ball_held"]``).
+    it, ``quality["ball_held"]``); ``support`` (16,) how much of each part the data show and
+    ``confidence`` (21,) each keypoint's confidence in [0, 1] (``jaxhand.confidence``).
     """
 
     position: int
@@ -141,6 +143,8 @@ class FrameResult:
     flags: tuple[str, ...]
     ball: np.ndarray = dataclasses.field(default_factory=lambda: np.full(4, np.nan))
     ball_seen: bool = False
+    support: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(H.N_PARTS))
+    confidence: np.ndarray = dataclasses.field(default_factory=lambda: np.full(21, np.nan))
 
     def angle(self, name: str) -> float:
         """One angle by its DESIGN.md column name, e.g. ``index_mcp_flexion``."""
@@ -342,7 +346,11 @@ class Tracker:
             name for name, on in (("lost", lost), ("reinitialised", reinitialised)) if on
         )
         quality = {**result.quality, "lost": int(lost), "reinitialised": int(reinitialised)}
-        return new_state, dataclasses.replace(result, quality=quality, flags=flags)
+        conf = confidence.keypoint_confidence(result.support, lost=lost,
+                                              no_data=bool(quality["no_data"]),
+                                              low_quality=bool(quality["low_quality"]))  # fmt: skip
+        return new_state, dataclasses.replace(result, quality=quality, flags=flags,
+                                              confidence=conf)  # fmt: skip
 
     def _redetect(self, frame):
         """The detector on ``frame`` with the subject's shape and the recent frames' motion
@@ -368,7 +376,7 @@ class Tracker:
         out = jax.device_get(dev)
         t2 = time.perf_counter()
         # 3. host: how well the pose explains the frame's hand points and silhouette
-        n_points, outlier, residual = self._fit_quality(seg, frame, out.parts)
+        n_points, outlier, residual, support = self._fit_quality(seg, frame, out.parts)
         off = off_silhouette(out.parts, self.shape, seg.region_mask | seg.hand_mask,
                              self.intrinsics)  # fmt: skip
         t3 = time.perf_counter()
@@ -415,21 +423,26 @@ class Tracker:
             flags=flags,
             ball=np.full(4, np.nan) if self.ball.ball is None else self.ball.ball.copy(),
             ball_seen=seg.ball is not None,
+            support=support,
         )
         velocity = palm_velocity(centre[0], state.parts.centre[0], no_data)
         return HandState(dev.parts, dev.angles, velocity), result  # stays on the device
 
-    def _fit_quality(self, seg, frame, parts: H.PartPoses) -> tuple[int, float, float]:
-        """(hand pixels, outlier share, mean residual mm) of ``parts`` against the frame's hand
-        pixels: the share farther than ``evaluate.OUTLIER_MM`` from the model (Fig. 3.1) and
-        the mean distance; NaN without hand pixels."""
+    def _fit_quality(self, seg, frame, parts: H.PartPoses):
+        """(hand pixels, outlier share, mean residual mm, part support (16,)) of ``parts``
+        against the frame's hand pixels: the share farther than ``evaluate.OUTLIER_MM`` from
+        the model (Fig. 3.1), the mean distance (NaN without hand pixels) and each part's
+        support (``jaxhand.confidence``)."""
         rows, cols = np.nonzero(seg.hand_mask & (frame.depth_mm > 0))  # hand pixels only
         points = backproject(cols, rows, frame.depth_mm[rows, cols], self.intrinsics)
         if not len(points):
-            return 0, float("nan"), float("nan")
+            return 0, float("nan"), float("nan"), np.zeros(H.N_PARTS)
         parts = H.PartPoses(np.asarray(parts.centre), np.asarray(parts.rotation))
-        dist = np.abs(evaluate.model_distance(points, parts, self.shape))
-        return int(len(points)), float(np.mean(dist > evaluate.OUTLIER_MM)), float(np.mean(dist))
+        each = part_distances(points, parts, self.shape)  # (N, 16)
+        support = confidence.support_from_distances(each, parts, self.shape, self.intrinsics)
+        dist = np.abs(each.min(axis=1))
+        outlier = float(np.mean(dist > evaluate.OUTLIER_MM))
+        return int(len(points)), outlier, float(np.mean(dist)), support
 
     # ------------------------------------------------------------------ a recording
 
