@@ -3,7 +3,8 @@
 Layout of ``OUT/`` (radians and millimetres, camera frame; one row per tracked frame)::
 
     angles.csv      frame, time, the 45 joint-angle columns of DESIGN.md, elbow_flexion
-    keypoints.csv   frame, time, <keypoint>_x, _y, _z for the 21 keypoints (MediaPipe order)
+    keypoints.csv   frame, time, <keypoint>_x, _y, _z for the 21 keypoints (MediaPipe order),
+                    then <keypoint>_confidence for each, in [0, 1] (``jaxhand.confidence``)
     keypoints.npy   float32 (T, 21, 3); row i is the recording's i-th frame, NaN until tracked
     arm.csv         frame, time, shoulder_x.., elbow_x.., wrist_x.., elbow_flexion
     quality.csv     frame, time, the quality figures and flags of each frame
@@ -13,11 +14,13 @@ Layout of ``OUT/`` (radians and millimetres, camera frame; one row per tracked f
     run.json        configuration, versions, timings, how far the run got
 
 CSV rows are appended and flushed as each frame finishes; the arrays live in memory-mapped
-``.npy`` files (``keypoints.npy`` and ``.parts_*.npy``) flushed with them, and ``parts.npz`` is
-packed from those on :meth:`ResultWriter.close`. ``resume=True`` reopens a folder and continues
-after the last frame written: rows of frames written after the last complete one are dropped, so
-a run interrupted and resumed gives the same files as one that was not; with ``extend=True`` a
-run over fewer frames (a trial of the first few) grows to the new length.
+``.npy`` files (``keypoints.npy`` and the working ``.parts_*.npy``, ``.frames.npy``) flushed with
+them, and ``parts.npz`` is packed from those on :meth:`ResultWriter.close`; a finished run's
+working files are then removed (a resume rebuilds them from ``parts.npz``). ``resume=True``
+reopens a folder and continues after the last frame written: rows of frames written after the
+last complete one are dropped, so a run interrupted and resumed gives the same files as one
+that was not; with ``extend=True`` a run over fewer frames (a trial of the first few) grows to
+the new length. Times are written to the microsecond, values to 6 significant digits.
 """
 
 from __future__ import annotations
@@ -35,9 +38,18 @@ import numpy as np
 
 from jaxhand import hand as H
 
-__all__ = ["ResultWriter", "read_angles", "elbow_flexion", "ARM_COLUMNS", "KEYPOINT_COLUMNS"]
+__all__ = [
+    "ResultWriter",
+    "read_angles",
+    "elbow_flexion",
+    "ANGLE_FILE_COLUMNS",
+    "ARM_COLUMNS",
+    "CONFIDENCE_COLUMNS",
+    "KEYPOINT_COLUMNS",
+]
 
 KEYPOINT_COLUMNS: tuple[str, ...] = tuple(f"{name}_{c}" for name in H.KEYPOINT_NAMES for c in "xyz")
+CONFIDENCE_COLUMNS: tuple[str, ...] = tuple(f"{name}_confidence" for name in H.KEYPOINT_NAMES)
 ARM_COLUMNS: tuple[str, ...] = tuple(
     f"{p}_{c}" for p in ("shoulder", "elbow", "wrist") for c in "xyz"
 ) + ("elbow_flexion",)
@@ -90,7 +102,9 @@ class _Csv:
         self._f.flush()
 
     def write(self, frame: int, t: float, values) -> None:
-        self._w.writerow([int(frame), _fmt(t), *(_fmt(v) for v in values)])
+        t = float(t)
+        time_cell = f"{t:.6f}".rstrip("0").rstrip(".") if math.isfinite(t) else ""
+        self._w.writerow([int(frame), time_cell, *(_fmt(v) for v in values)])
         self._f.flush()
 
     def close(self) -> None:
@@ -138,6 +152,8 @@ class ResultWriter:
         kp_path = self.out / "keypoints.npy"
         mode = "r+" if (resume and kp_path.exists() and self.done > 0) else "w+"
         shapes = {"keypoints": (21, 3), ".parts_centre": (16, 3), ".parts_rotation": (16, 3, 3)}
+        if mode == "r+":
+            self._restore_hidden()
         self._arrays = {}
         for name, tail in shapes.items():
             path = self.out / f"{name}.npy"
@@ -162,7 +178,9 @@ class ResultWriter:
         keep = self.done
         self._csv = {
             "angles": _Csv(self.out / "angles.csv", ANGLE_FILE_COLUMNS, resume, keep),
-            "keypoints": _Csv(self.out / "keypoints.csv", KEYPOINT_COLUMNS, resume, keep),
+            "keypoints": _Csv(
+                self.out / "keypoints.csv", (*KEYPOINT_COLUMNS, *CONFIDENCE_COLUMNS), resume, keep
+            ),  # fmt: skip
             "arm": _Csv(self.out / "arm.csv", ARM_COLUMNS, resume, keep),
             "quality": _Csv(self.out / "quality.csv", self.quality_columns, resume, keep),
             "ball": _Csv(self.out / "ball.csv", BALL_COLUMNS, resume, keep),
@@ -172,6 +190,28 @@ class ResultWriter:
         self.run["frames_done"] = self.done
         self.run.setdefault("started", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         self._write_run()
+
+    def _restore_hidden(self) -> None:
+        """Rebuild the working arrays a finished run removed (``.parts_*.npy``, ``.frames.npy``)
+        from its ``parts.npz``, so that it can be resumed or grown."""
+        hidden = [self.out / f"{name}.npy" for name in (".parts_centre", ".parts_rotation",
+                                                        ".frames")]  # fmt: skip
+        packed = self.out / "parts.npz"
+        if all(p.exists() for p in hidden) or not packed.exists():
+            return
+        with np.load(packed) as z:
+            saved = {".parts_centre": z["centre"], ".parts_rotation": z["rotation"],
+                     ".frames": z["frame"]}  # fmt: skip
+        n = max(self.n_frames, len(saved[".frames"]))
+        for name, values in saved.items():
+            fill = -1 if name == ".frames" else np.nan
+            shape = (n, *values.shape[1:])
+            arr = np.lib.format.open_memmap(self.out / f"{name}.npy", mode="w+",
+                                            dtype=values.dtype, shape=shape)  # fmt: skip
+            arr[:] = fill
+            arr[: len(values)] = values
+            arr.flush()
+            del arr
 
     @staticmethod
     def _reopen(path: Path, shape: tuple[int, ...], fill, extend: bool) -> np.memmap:
@@ -206,10 +246,12 @@ class ResultWriter:
         quality: Mapping[str, float],
         ball=None,
         ball_seen: bool = False,
+        confidence=None,
     ) -> None:
         """Record the result of the recording's ``position``-th frame (file index ``frame``);
         ``ball`` (4,) the ball's centre and radius (None or NaN: none known), ``ball_seen``
-        whether this frame's data showed it (else it is remembered)."""
+        whether this frame's data showed it (else it is remembered); ``confidence`` (21,) the
+        keypoints' confidences (``jaxhand.confidence``; None: unknown, empty cells)."""
         if position != self.done:
             raise ValueError(
                 f"frames must be written in order: expected {self.done}, got {position}"
@@ -225,7 +267,8 @@ class ResultWriter:
         self._frame_index[position] = frame
         self._frame_index.flush()
         self._csv["angles"].write(frame, t, [*np.asarray(angles).reshape(45), flex])
-        self._csv["keypoints"].write(frame, t, kp.reshape(-1))
+        conf = np.full(21, np.nan) if confidence is None else np.asarray(confidence, float)
+        self._csv["keypoints"].write(frame, t, [*kp.reshape(-1), *conf.reshape(21)])
         self._csv["arm"].write(frame, t, [*arm.reshape(-1), flex])
         self._csv["quality"].write(frame, t, [quality[c] for c in self.quality_columns])
         b = np.full(4, np.nan) if ball is None else np.asarray(ball, float).reshape(4)
@@ -260,6 +303,12 @@ class ResultWriter:
         os.replace(tmp, self.out / "parts.npz")
         for c in self._csv.values():
             c.close()
+        if n >= self.n_frames:  # finished: the working arrays are in parts.npz
+            for name in (".parts_centre", ".parts_rotation"):
+                self._arrays.pop(name)
+            self._frame_index = None
+            for name in (".parts_centre", ".parts_rotation", ".frames"):
+                (self.out / f"{name}.npy").unlink(missing_ok=True)
         for arr in self._arrays.values():
             arr.flush()
         self.run["frames_done"] = n

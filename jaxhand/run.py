@@ -88,8 +88,10 @@ def _versions() -> dict:
 
 RESULT_FILES = ("angles.csv", "keypoints.csv", "keypoints.npy", "arm.csv", "quality.csv",
                 "ball.csv", "parts.npz", "run.json", "evaluation.json", ".parts_centre.npy",
-                ".parts_rotation.npy", ".frames.npy", "render")  # fmt: skip
-"""What a result folder holds (``jaxhand.results``, ``render/``, ``evaluation.json``): what
+                ".parts_rotation.npy", ".frames.npy", "render", "angles_deg.csv", "filtered",
+                "export")  # fmt: skip
+"""What a result folder holds (``jaxhand.results``, ``render/``, ``evaluation.json``, the
+degrees, filtered and exported copies of ``jaxhand.filtering`` and ``jaxhand.export``): what
 ``overwrite`` removes, and all that an existing folder may hold to be taken for a result."""
 
 LOST_RUN = 5
@@ -339,7 +341,8 @@ def track_recording(
             writer.write(result.position, result.frame, result.time, centre=result.centre,
                          rotation=result.rotation, keypoints=result.keypoints,
                          angles=result.angles, arm=result.arm, quality=quality,
-                         ball=result.ball, ball_seen=result.ball_seen)  # fmt: skip
+                         ball=result.ball, ball_seen=result.ball_seen,
+                         confidence=result.confidence)  # fmt: skip
             if first_device is None:
                 first_device = result.quality["device_ms"]  # includes compilation
             else:
@@ -462,17 +465,30 @@ def render_results(
     video: bool = False,
     progress: bool = True,
     intrinsics=None,
+    overlays: bool = True,
+    strip: int = 6,
+    size: int = 400,
 ) -> dict:
-    """Pictures of a result folder into ``out/render/``: the model over the colour image (or
-    the depth picture) of each ``every``-th frame, a 3D view of model and point cloud every
-    ``view3d_every`` frames, the outlier share over the frames (Fig. 3.1), and with ``video`` an
-    MP4 of the overlays (needs the ``video`` extra). Returns the paths written.
+    """Pictures of a result folder into ``out/render/``: ``overlay_<frame>.png``, the model
+    over the frame cropped to the hand and scaled to ``size`` px tall, with a legend, for each
+    ``every``-th frame (none without ``overlays``); ``overlay_strip.png``, ``strip`` evenly
+    spaced frames' crops side by side; ``angles.png``, the finger joints' flexion (degrees)
+    over time with lost frames shaded; ``outlier_share.png``, the share of hand points > 5 mm
+    from the model per frame (Fig. 3.1); ``view3d_<frame>.png``, model and point cloud, of
+    the ``every``-th frames those a multiple of ``view3d_every`` (0: none); with ``video`` an
+    MP4 of the ``every``-th frames' overlays at one crop for all (needs the ``video`` extra).
+    ``overlays=False, view3d_every=0`` reads only the strip's frames: cheap enough for a demo.
+    The model is drawn on the colour image when it is registered to the depth, else on the
+    depth picture (each picture says which).
 
     The recording is ``recording`` or the one run.json names, opened with the camera the run
     used (``intrinsics``, an Intrinsics or ``io.CameraSpec``, overrides it). Pictures of an
-    earlier rendering are removed first."""
+    earlier rendering are removed first. Returns the paths written: ``overlay`` and
+    ``view3d`` lists, ``strip``, ``angles``, ``outlier_share`` and ``video`` (None when not
+    written)."""
     from jaxhand import viz
     from jaxhand.camera import Intrinsics, depth_to_points
+    from jaxhand.results import read_angles
 
     out = Path(out)
     run = read_run(out)
@@ -491,44 +507,87 @@ def render_results(
     for name in ("parts.npz", "keypoints.npy", "quality.csv"):
         if not (out / name).exists():
             raise ValueError(f"{out}: no {name}: the run wrote no frame (jaxhand track again)")
+    try:
+        import matplotlib  # noqa: F401 (the plots need it: say so before any work)
+    except ImportError as e:
+        raise ValueError("the plots need matplotlib: pip install 'jaxhand[viz]'") from e
     parts = np.load(out / "parts.npz")
     frames, centre, rotation = parts["frame"], parts["centre"], parts["rotation"]
     kp = np.load(out / "keypoints.npy")
     dest = out / "render"
     dest.mkdir(exist_ok=True)
-    for old in [*dest.glob("overlay_*.png"), *dest.glob("view3d_*.png"), dest / "overlay.mp4"]:
+    for old in [*dest.glob("overlay_*.png"), *dest.glob("view3d_*.png"), dest / "overlay.mp4",
+                dest / "angles.png", dest / "outlier_share.png"]:  # fmt: skip
         old.unlink(missing_ok=True)
-    written = {"overlay": [], "view3d": []}
-    positions = range(0, len(frames), max(1, every))
-    bar = Progress(len(positions), label="rendering", enabled=progress)
-    for j, i in enumerate(positions):
-        frame = rec[rec.position_of(int(frames[i]))]
-        base = frame.color if frame.color is not None else frame.depth_mm
-        img = viz.draw_hand(base, centre[i], rotation[i], shape, rec.intrinsics, keypoints=kp[i])
-        path = dest / f"overlay_{int(frames[i]):06d}.png"
-        viz.save_png(path, img)
-        written["overlay"].append(str(path))
-        if view3d_every and i % view3d_every == 0:
-            written["view3d"].append(str(_view3d(dest, frame, centre[i], rotation[i], shape,
-                                                 rec.intrinsics, depth_to_points)))  # fmt: skip
-        bar.update(j + 1)
-    bar.close()
-    q = _read_quality(out / "quality.csv")
-    plot = dest / "outlier_share.png"
-    viz.plot_quality(q["frame"], q["outlier_share"], path=plot, title=f"{rec.path.name}")
-    written["outlier_share"] = str(plot)
-    if video:
+    name = _result_name(out)
+    n = len(frames)
+    every = max(1, int(every))
+    overlay_at = set(range(0, n, every)) if overlays else set()
+    video_at = set(range(0, n, every)) if video else set()
+    view_at = {i for i in range(0, n, every) if view3d_every and i % view3d_every == 0}
+    k = min(max(int(strip), 0), n)  # the strip's frames: K evenly spaced, first and last
+    strip_at = set(np.unique(np.linspace(0, n - 1, k).round().astype(int)).tolist())
+    written = {"overlay": [], "view3d": [], "strip": None, "angles": None,
+               "outlier_share": None, "video": None}  # fmt: skip
+    writer = None
+    if video_at:
         try:
             import imageio.v2 as imageio
         except ImportError as e:
             raise ValueError(
                 "MP4 output needs the video extra: pip install 'jaxhand[video]'"
             ) from e
+        boxes = np.array([viz.hand_box(centre[i], rotation[i], shape, rec.intrinsics, kp[i])
+                          for i in sorted(video_at)])  # fmt: skip
+        video_box = (*boxes[:, :2].min(0), *boxes[:, 2:].max(0))  # one crop: a steady picture
         mp4 = dest / "overlay.mp4"
-        with imageio.get_writer(mp4, fps=30) as w:
-            for p in written["overlay"]:
-                w.append_data(imageio.imread(p))
+        writer = imageio.get_writer(mp4, fps=rec.fps or 30)
         written["video"] = str(mp4)
+    panels, sources = [], set()
+    todo = sorted(overlay_at | video_at | view_at | strip_at)
+    bar = Progress(len(todo), label="rendering", enabled=progress)
+    try:
+        for j, i in enumerate(todo):
+            frame = rec[rec.position_of(int(frames[i]))]
+            draw = (frame, centre[i], rotation[i], shape, rec.intrinsics, kp[i])
+            if i in overlay_at:
+                path = dest / f"overlay_{int(frames[i]):06d}.png"
+                viz.save_png(path, viz.frame_overlay(*draw, height=size))
+                written["overlay"].append(str(path))
+            if i in video_at:
+                img = viz.frame_overlay(*draw, height=size, box=video_box)
+                writer.append_data(_pad_to(img, 16))
+            if i in strip_at:
+                panels.append(viz.frame_overlay(*draw, height=size, legend=False,
+                                                say_source=False))  # fmt: skip
+                sources.add(viz.overlay_base(frame.color, frame.depth_mm)[1])
+            if i in view_at:
+                written["view3d"].append(str(_view3d(dest, frame, centre[i], rotation[i], shape,
+                                                     rec.intrinsics, depth_to_points)))  # fmt: skip
+            bar.update(j + 1)
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    if panels:
+        on = sources.pop() if len(sources) == 1 else "colour or depth"
+        title = f"{name}: {len(panels)} of {n} tracked frames, model on {on}"
+        path = dest / "overlay_strip.png"
+        viz.save_png(path, viz.overlay_strip(panels, title=title))
+        written["strip"] = str(path)
+    q = _read_quality(out / "quality.csv")
+    plot = dest / "outlier_share.png"
+    viz.plot_quality(q["frame"], q["outlier_share"], path=plot, title=name, lost=q["lost"])
+    written["outlier_share"] = str(plot)
+    if (out / "angles.csv").exists():
+        a_frames, times, angles = read_angles(out)
+        if len(a_frames):
+            if not np.isfinite(times).all():
+                times = a_frames / float(rec.fps or 30.0)
+            lost = np.isin(a_frames, q["frame"][q["lost"]])
+            plot = dest / "angles.png"
+            viz.plot_angles(times, angles, lost=lost, path=plot, title=name)
+            written["angles"] = str(plot)
     return written
 
 
@@ -543,24 +602,32 @@ def _read_quality(path: Path) -> dict:
         "no_data": np.array([r["no_data"] not in ("", "0") for r in rows], bool),
         "fit_score": np.array([float(r.get("fit_score") or "nan") for r in rows]),
         "reinitialised": np.array([(r.get("reinitialised") or "0") != "0" for r in rows], bool),
+        "lost": np.array([(r.get("lost") or "0") not in ("", "0") for r in rows], bool),
     }
 
 
 def _view3d(dest: Path, frame, centre, rotation, shape, intrinsics, depth_to_points) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from jaxhand import viz
 
     pts = depth_to_points(frame.depth_mm, intrinsics).reshape(-1, 3)
     near = np.linalg.norm(pts - centre[0], axis=-1) < 200.0
-    fig = plt.figure(figsize=(5, 5))
+    path = dest / f"view3d_{frame.index:06d}.png"
+    fig = viz.figure(path, figsize=(5, 5), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     viz.plot_3d(ax, centre, rotation, shape, points=pts[near])
-    ax.set_title(f"frame {frame.index}")
-    path = dest / f"view3d_{frame.index:06d}.png"
+    ax.set_title(f"frame {frame.index}  {frame.timestamp:.2f} s")
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
+
+
+def _result_name(out: Path) -> str:
+    """A result folder's name for titles: its last two path parts (``demo/result``)."""
+    parts = Path(os.path.abspath(out)).parts
+    return "/".join(parts[-2:]) if len(parts) > 2 else str(out)
+
+
+def _pad_to(img: np.ndarray, multiple: int) -> np.ndarray:
+    """``img`` padded at the bottom and right to a multiple of ``multiple`` px (video codecs)."""
+    h, w = img.shape[:2]
+    ph, pw = -h % multiple, -w % multiple
+    return np.pad(img, ((0, ph), (0, pw), (0, 0))) if ph or pw else img

@@ -112,3 +112,24 @@ os._exit(1)
     assert not (tmp_path / "b" / "parts.npz").exists()
     _run(tmp_path / "b", range(6), resume=True)
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
+
+
+def test_a_finished_folder_keeps_no_working_files_and_still_grows(tmp_path):
+    with ResultWriter(tmp_path, 3, quality_columns=Q) as w:
+        for i in range(3):
+            w.write(i, 10 + i, i / 30, **_frame(i), confidence=np.linspace(0, 1, 21))
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
+    packed = dict(np.load(tmp_path / "parts.npz"))
+    with ResultWriter(tmp_path, 5, quality_columns=Q, resume=True, extend=True) as w:
+        assert w.done == 3
+        np.testing.assert_array_equal(w.last_parts()[0], packed["centre"][2])
+        for i in range(3, 5):
+            w.write(i, 10 + i, i / 30, **_frame(i))
+    z = np.load(tmp_path / "parts.npz")
+    np.testing.assert_array_equal(z["centre"][:3], packed["centre"])
+    assert list(z["frame"]) == [10, 11, 12, 13, 14]
+    with (tmp_path / "keypoints.csv").open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0][-21:] == [f"{k}_confidence" for k in H.KEYPOINT_NAMES]
+    assert rows[3][-1] == "1" and rows[4][-1] == ""  # unknown confidence: an empty cell
+    assert rows[2][1] == "0.033333"  # times to the microsecond
