@@ -169,6 +169,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _formats(text: str) -> tuple[str, ...]:
+    """--to / --export: export formats, comma-separated."""
+    names = tuple(t.strip().lower() for t in text.split(",") if t.strip())
+    bad = [n for n in names if n not in ("nwb", "dlc", "csv")]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"formats are nwb, dlc, csv (comma-separated), got {text!r}"
+        )
+    return names
+
+
 def _tracker_config(args: argparse.Namespace):
     import dataclasses
 
@@ -226,6 +237,46 @@ def _cmd_track(args: argparse.Namespace) -> int:
               f"s/frame (steady state; first frame incl. compilation "
               f"{t['first_frame_device_s']:.1f} s)")  # fmt: skip
     print(health_line(run["health"]))
+    _after_track(args, args.out)
+    return 0
+
+
+def _after_track(args: argparse.Namespace, out) -> None:
+    """The copies a finished track writes as asked: angles in degrees, exports."""
+    if args.degrees:
+        from jaxhand.filtering import write_degrees
+
+        print(f"wrote {write_degrees(out)}")
+    if args.export:
+        from jaxhand.export import export
+
+        for to in args.export:
+            written = export(out, to, degrees=args.degrees) if to == "csv" else export(out, to)
+            for path in written if isinstance(written, list) else [written]:
+                print(f"wrote {path}")
+
+
+def _cmd_filter(args: argparse.Namespace) -> int:
+    from jaxhand.filtering import filter_results
+
+    dest = filter_results(args.result, args.method, window_s=args.window, order=args.order,
+                          cutoff_hz=args.cutoff, degrees=args.degrees,
+                          exclude=("lost", "no_data", "low_quality") if args.drop_low_quality
+                          else ("lost", "no_data"))  # fmt: skip
+    print(f"wrote {dest}: angles.csv, keypoints.csv, arm.csv"
+          f"{', angles_deg.csv' if args.degrees else ''} and filter.json (the raw files in "
+          f"{args.result} are kept)")  # fmt: skip
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from jaxhand.export import export
+
+    for to in args.to:
+        kw = {"degrees": args.degrees} if to == "csv" else {}
+        written = export(args.result, to, **kw)
+        for path in written if isinstance(written, list) else [written]:
+            print(f"wrote {path}")
     return 0
 
 
@@ -257,10 +308,9 @@ def _cmd_init(args: argparse.Namespace) -> int:
     frame = rec[0]
     tracker.shape = H.HandShape.default(handedness=start["hand"])
     parts = tracker.state_from_keypoints(start["keypoints_mm"]).parts
-    image = frame.color if frame.color is not None else viz.depth_to_rgb(frame.depth_mm)
-    picture = viz.draw_hand(image, np.asarray(parts.centre), np.asarray(parts.rotation),
-                            tracker.shape, rec.intrinsics,
-                            keypoints=start["keypoints_mm"])  # fmt: skip
+    picture = viz.frame_overlay(frame, np.asarray(parts.centre), np.asarray(parts.rotation),
+                                tracker.shape, rec.intrinsics, start["keypoints_mm"],
+                                label=f"detected start, frame {frame.index}")  # fmt: skip
     png = out.with_suffix(".png")
     viz.save_png(png, picture)
     d = start["detected"]
@@ -277,22 +327,29 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from jaxhand import evaluate
-    from jaxhand.run import track_recording
+    from jaxhand.run import render_results, track_recording
     from jaxhand.synth import make_recording
 
     out = Path(args.out)
     rec = out / "recording"
     res = out / "result"
-    print(f"1/3 synthesising the first {args.frames} frames of a 'reach' recording -> {rec}")
+    config = _tracker_config(args)
+    n = config.step.hypotheses.n
+    print(f"1/4 synthesising the first {args.frames} frames of a 'reach' recording -> {rec}")
     make_recording("reach", rec, first=args.frames, seed=args.seed, overwrite=True)
-    print(f"2/3 tracking it at {args.hypotheses} hypotheses per part -> {res}")
-    track_recording(rec, res, config=_tracker_config(args), progress=not args.quiet,
+    print(f"2/4 tracking it ({n} hypotheses per part) -> {res}")
+    track_recording(rec, res, config=config, progress=not args.quiet,
                     overwrite=True)  # fmt: skip
-    print("3/3 evaluating against the ground truth")
+    print("3/4 evaluating against the ground truth")
     report = evaluate.evaluate_dirs(res, rec)
     print(evaluate.format_report(report))
-    print(f"\nresults: {res}/angles.csv, keypoints.csv, quality.csv, parts.npz, run.json")
-    print(f"pictures: jaxhand render {res}")
+    print("4/4 pictures")
+    written = render_results(res, rec, overlays=False, view3d_every=0, progress=not args.quiet)
+    print(f"\nresults: {res}/angles.csv, keypoints.csv, quality.csv, parts.npz, run.json "
+          f"(docs/outputs.md)")  # fmt: skip
+    print(f"pictures: {written['strip']}, {written['angles']}, {written['outlier_share']}")
+    print(f"next: jaxhand render {res} (every frame), jaxhand filter {res}, "
+          f"jaxhand export {res} --to nwb")  # fmt: skip
     return 0
 
 
@@ -303,8 +360,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
                              view3d_every=args.view3d_every, video=args.video,
                              progress=not args.quiet,
                              intrinsics=_camera_spec(args, required=False))  # fmt: skip
-    print(f"wrote {len(written['overlay'])} overlays, {len(written['view3d'])} 3D views and "
-          f"{written['outlier_share']} under {args.result}/render")  # fmt: skip
+    print(f"wrote {len(written['overlay'])} overlays, {len(written['view3d'])} 3D views, "
+          f"overlay_strip.png, angles.png and outlier_share.png under "
+          f"{args.result}/render")  # fmt: skip
     return 0
 
 
@@ -491,6 +549,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="without init.json, start from MediaPipe's landmarks on the colour image (as "
         "jaxhand init --colour-model); the depth detector when it cannot",
     )
+    tr.add_argument(
+        "--degrees",
+        action="store_true",
+        help="also write angles_deg.csv: the angles in degrees, columns named <angle>_deg",
+    )
+    tr.add_argument(
+        "--export",
+        type=_formats,
+        default=(),
+        metavar="nwb,dlc,csv",
+        help="when finished, also export the result (as jaxhand export)",
+    )
     _add_tracking_options(tr, None)
     _add_camera_options(tr)
     tr.set_defaults(func=_cmd_track)
@@ -519,12 +589,41 @@ def build_parser() -> argparse.ArgumentParser:
     _add_camera_options(ini)
     ini.set_defaults(func=_cmd_init)
 
-    demo = sub.add_parser("demo", help="synthesise a short reach recording, track and score it")
+    demo = sub.add_parser(
+        "demo",
+        help="synthesise a short reach recording, track it (the default configuration), "
+        "score it and draw it",
+    )
     demo.add_argument("--out", default="jaxhand-demo", help="folder for recording and results")
-    demo.add_argument("--frames", type=_positive_int, default=30, help="frames of the recording")
+    demo.add_argument("--frames", type=_positive_int, default=90, help="frames of the recording")
     demo.add_argument("--seed", type=_count, default=0, help="seed of the synthetic recording")
-    _add_tracking_options(demo, "8,3,27")
+    _add_tracking_options(demo, None)
     demo.set_defaults(func=_cmd_demo)
+
+    fl = sub.add_parser(
+        "filter", help="smooth a result's angles, keypoints and arm (scipy.signal), kept beside"
+    )
+    fl.add_argument("result", help="result folder written by jaxhand track")
+    fl.add_argument("--method", choices=("median", "savgol", "butterworth"), default="savgol",
+                    help="median: removes spikes; savgol: keeps peaks; butterworth: zero-phase "
+                    "low-pass (default savgol)")  # fmt: skip
+    fl.add_argument("--window", type=_number(0.0, strict=True), default=None, metavar="S",
+                    help="median / savgol window in seconds (default 0.15 / 0.25)")  # fmt: skip
+    fl.add_argument("--order", type=_positive_int, default=None,
+                    help="savgol polynomial order / butterworth order (default 3 / 4)")  # fmt: skip
+    fl.add_argument("--cutoff", type=_number(0.0, strict=True), default=None, metavar="HZ",
+                    help="butterworth cutoff frequency (default 6 Hz)")  # fmt: skip
+    fl.add_argument("--degrees", action="store_true", help="also angles_deg.csv, in degrees")
+    fl.add_argument("--drop-low-quality", action="store_true",
+                    help="leave frames flagged low_quality out as well as lost ones")  # fmt: skip
+    fl.set_defaults(func=_cmd_filter)
+
+    ex = sub.add_parser("export", help="write a result as NWB, DeepLabCut-style or one CSV")
+    ex.add_argument("result", help="result folder written by jaxhand track")
+    ex.add_argument("--to", type=_formats, required=True, metavar="nwb,dlc,csv",
+                    help="comma-separated: nwb (needs jaxhand[nwb]), dlc, csv")  # fmt: skip
+    ex.add_argument("--degrees", action="store_true", help="csv: angles in degrees (<angle>_deg)")
+    ex.set_defaults(func=_cmd_export)
 
     rd = sub.add_parser("render", help="pictures of a result: overlays, 3D views, Fig. 3.1 plot")
     rd.add_argument("result", help="result folder written by jaxhand track")

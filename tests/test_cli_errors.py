@@ -240,7 +240,8 @@ def test_render_from_anywhere_and_its_errors(full, rec, tmp_path, monkeypatch, c
     monkeypatch.chdir(elsewhere)
     assert main(["render", str(out), "--every", "2", "--view3d-every", "0", "--quiet"]) == 0
     assert sorted(p.name for p in (out / "render").iterdir()) == [
-        "outlier_share.png", "overlay_000000.png", "overlay_000002.png"]  # fmt: skip
+        "angles.png", "outlier_share.png", "overlay_000000.png", "overlay_000002.png",
+        "overlay_strip.png"]  # fmt: skip
     # a run.json of before (a relative recording path) points at --recording
     run = json.loads((out / "run.json").read_text())
     (out / "run.json").write_text(json.dumps({**run, "recording": "abduction"}))
@@ -291,3 +292,33 @@ def test_the_hand_reaches_the_tracker(rec, tmp_path, monkeypatch):
         main(["track", str(rec), "--out", str(tmp_path / "r"), "--hand", "left", *FAST])
     assert seen["shape"].handedness == "left" and seen["shape"].side == -1.0
     assert not (tmp_path / "r").exists()
+
+
+def test_demo_then_degrees_filter_and_exports_as_a_user_runs_them(rec, tmp_path, capsys):
+    demo = tmp_path / "demo"
+    assert main(["demo", "--out", str(demo), "--frames", "3", *FAST]) == 0
+    res = demo / "result"
+    assert {"overlay_strip.png", "angles.png", "outlier_share.png"} <= {
+        p.name for p in (res / "render").iterdir()}  # fmt: skip
+    assert not [p.name for p in res.iterdir() if p.name.startswith(".")]  # no working files
+    out = tmp_path / "res"
+    args = ["track", str(rec), "--out", str(out), "--degrees", "--export", "csv,dlc", *FAST]
+    assert main(args) == 0
+    assert (out / "angles_deg.csv").read_text().startswith("frame,time,thumb_cmc_flexion_deg")
+    assert (out / "export" / "res.csv").exists() and (out / "export" / "res_dlc.csv").exists()
+    assert main(["filter", str(out), "--method", "median", "--window", "0.1", "--degrees"]) == 0
+    filtered = out / "filtered" / "median"
+    assert {"angles.csv", "keypoints.csv", "arm.csv", "angles_deg.csv", "filter.json"} <= {
+        p.name for p in filtered.iterdir()}  # fmt: skip
+    capsys.readouterr()
+    assert main(["filter", str(out), "--method", "butterworth", "--cutoff", "20"]) == 2
+    one_line_error(capsys, "Nyquist")  # 20 Hz at 30 frames a second
+    assert main(["filter", str(tmp_path), "--method", "savgol"]) == 2
+    one_line_error(capsys, str(tmp_path))
+    with pytest.raises(SystemExit):
+        main(["export", str(out), "--to", "xls"])
+    assert "nwb, dlc, csv" in capsys.readouterr().err
+    pytest.importorskip("pynwb")
+    pytest.importorskip("ndx_pose")
+    assert main(["export", str(out), "--to", "nwb"]) == 0
+    assert (out / "export" / "res.nwb").stat().st_size > 0
