@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["cache_dir", "enable"]
+__all__ = ["cache_dir", "current", "enable"]
 
 OFF = ("off", "0", "no", "none", "")
 
@@ -25,6 +25,14 @@ def cache_dir() -> Path | None:
         return None if env.strip().lower() in OFF else Path(env).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "jaxhand" / "xla"
+
+
+_current: Path | None = None
+
+
+def current() -> Path | None:
+    """The folder :func:`enable` turned on in this process, or None (the cache is off)."""
+    return _current
 
 
 def enable(path: str | os.PathLike | None = None, *, min_compile_s: float = 1.0) -> Path | None:
@@ -43,4 +51,6 @@ def enable(path: str | os.PathLike | None = None, *, min_compile_s: float = 1.0)
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_s))
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    global _current
+    _current = folder
     return folder

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from jaxhand import aot
 from jaxhand import hand as H
 from jaxhand import rotations as rot
 
@@ -206,10 +207,11 @@ def fit_keypoints(
     kp = np.where(np.isfinite(kp).all(axis=-1, keepdims=True), kp, np.nan)
     cfg = _Config(float(sigma_mm), float(sigma_length), float(sigma_attach_mm),
                   float(sigma_limit), bool(fit_shape))  # fmt: skip
-    return _solve(
-        jnp.asarray(kp),
-        shape if shape is not None else H.HandShape.default(),
-        limits if limits is not None else H.JointLimits.default(),
-        cfg,
-        int(max_steps),
-    )
+    args = (jnp.asarray(kp), shape if shape is not None else H.HandShape.default(),
+            limits if limits is not None else H.JointLimits.default())  # fmt: skip
+    static = {"cfg": cfg, "max_steps": int(max_steps)}
+    return aot.call("fit_keypoints", _solve, args, {}, static, _FIT_TEMPLATE)
+
+
+_FIT_TEMPLATE = KeypointFit(H.KinematicPose(0, 0, 0), H.HandShape(0, 0, 0, 0, side=0), 0, 0, 0, 0)
+"""A KeypointFit whose structure rebuilds an exported fit's output (``jaxhand.aot``)."""

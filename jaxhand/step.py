@@ -20,7 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from jaxhand import belief, collision, compat, evidence, hypotheses, refine
+from jaxhand import aot, belief, collision, compat, evidence, hypotheses, refine
 from jaxhand import hand as H
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
@@ -120,8 +120,12 @@ def device_step(
     exactly where it started; on flex frame 255 of draw 0 its cost stayed at 416.4 where the
     same solve compiled on its own reaches 309.8), so that the hand lagged a fast movement."""
     anchor = prev if anchor is None else anchor
-    found = discrete_step(prev, prev_angles, obs, shape, limits, intrinsics, config)
-    return continuous_step(found, prev, obs, shape, limits, intrinsics, config, anchor, rest_twist)
+    static = {"intrinsics": intrinsics, "config": config}
+    found = aot.call("discrete_step", discrete_step, (prev, prev_angles, obs, shape, limits), {},
+                     static, _DISCRETE_TEMPLATE, _compiler_options())  # fmt: skip
+    return aot.call("continuous_step", continuous_step, (found, prev, obs, shape, limits),
+                    {"anchor": anchor, "rest_twist": rest_twist}, static,
+                    _OUTPUT_TEMPLATE)  # fmt: skip
 
 
 class Discrete(eqx.Module):
@@ -134,6 +138,12 @@ class Discrete(eqx.Module):
     log_evidence: jax.Array
     collision_ran: jax.Array
     crossing_after: jax.Array
+
+
+_DISCRETE_TEMPLATE = Discrete(H.PartPoses(0, 0), 0, 0, 0, 0, 0)
+_OUTPUT_TEMPLATE = StepOutput(H.PartPoses(0, 0), *range(12))
+"""Instances of the two halves' output types, whose structure rebuilds an exported half's
+output (``jaxhand.aot``)."""
 
 
 @functools.partial(
