@@ -353,6 +353,57 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_track_many(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from jaxhand import study
+
+    source = Path(args.source)
+    if not source.exists():
+        raise _Refused(f"{source}: no such folder or LIST file")
+    config_path = args.config
+    if config_path is None:  # the study's settings beside its data
+        beside = (source if source.is_dir() else source.parent) / "study.toml"
+        config_path = beside if beside.is_file() else None
+    config = study.read_study_config(config_path) if config_path else study.StudyConfig()
+    slurm = None
+    if args.slurm:
+        if not config.slurm:
+            where = config_path or "a study config (--config study.toml)"
+            raise _Refused(
+                f"--slurm wants the jobs' options: a [slurm] table (cores, memory, ...) in {where}"
+            )
+        slurm = study.check_slurm_options(config.slurm, config.path)
+    recordings = study.find_recordings(source, exclude=[args.out])
+    print(f"{len(recordings)} recordings in {source}; settings from "
+          f"{config_path or 'the defaults of jaxhand track'}", file=sys.stderr)  # fmt: skip
+    if any(config.notes_for(r.name) for r in recordings):
+        print("note: the [subjects] shape files are ignored (jaxhand does not read shape "
+              "files yet): each hand's proportions are fitted from its start",
+              file=sys.stderr)  # fmt: skip
+    if args.dry_run:
+        words = {"track": "to track", "resume": "to resume", "skip": "finished: skipped",
+                 "fail": "fails"}  # fmt: skip
+        for item in study.plan_study(recordings, args.out, config):
+            done = f" ({item['frames_done']} frames done)" if item["action"] == "resume" else ""
+            why = f": {item['error']}" if item["error"] else ""
+            print(f"{item['name']}: {words[item['action']]}{done}{why}")
+        if slurm is not None:
+            print(study.slurm_script(slurm))
+        return 0
+    rows = study.track_many(recordings, args.out, config=config, workers=args.workers,
+                            scheduler=args.scheduler, slurm=slurm,
+                            progress=not args.quiet)  # fmt: skip
+    count = {s: sum(r["status"] == s for r in rows) for s in ("done", "skipped", "failed")}
+    print(f"{count['done']} tracked, {count['skipped']} skipped (finished before), "
+          f"{count['failed']} failed of {len(rows)} recordings -> "
+          f"{Path(args.out) / 'summary.csv'}")  # fmt: skip
+    for r in rows:
+        if r["status"] == "failed":
+            print(f"  failed: {r['name']}: {r['error']}", file=sys.stderr)
+    return 1 if count["failed"] else 0
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     from jaxhand.run import render_results
 
@@ -624,6 +675,58 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated: nwb (needs jaxhand[nwb]), dlc, csv")  # fmt: skip
     ex.add_argument("--degrees", action="store_true", help="csv: angles in degrees (<angle>_deg)")
     ex.set_defaults(func=_cmd_export)
+
+    tm = sub.add_parser(
+        "track-many",
+        help="track every recording of a study (a folder or a list) on a Dask cluster, "
+        "skipping finished ones and resuming partial ones",
+    )
+    tm.add_argument(
+        "source",
+        metavar="ROOT|LIST",
+        help="a folder of recordings (sub-folders, searched in turn, or .npz, .bag, .mkv "
+        "files) or a text file of recording paths, one a line",
+    )
+    tm.add_argument(
+        "--out",
+        required=True,
+        metavar="OUTROOT",
+        help="folder of the results: OUTROOT/<recording name>/ each, and summary.csv",
+    )
+    tm.add_argument(
+        "--config",
+        default=None,
+        metavar="TOML",
+        help="the study's settings (docs/study.md; default: study.toml in ROOT, or beside "
+        "LIST, when there is one)",
+    )
+    where = tm.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="worker processes on this machine (default: one per two cores, as many as fit "
+        "in its memory at 3 GiB each)",
+    )
+    where.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on the workers of an existing Dask scheduler (tcp://host:8786)",
+    )
+    where.add_argument(
+        "--slurm",
+        action="store_true",
+        help="submit SLURM jobs of workers, as the study config's [slurm] table says "
+        "(needs jaxhand[slurm])",
+    )
+    tm.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="say what each recording needs (with --slurm, print the job script); track nothing",
+    )
+    tm.add_argument("--quiet", action="store_true", help="no progress bar")
+    tm.set_defaults(func=_cmd_track_many)
 
     rd = sub.add_parser("render", help="pictures of a result: overlays, 3D views, Fig. 3.1 plot")
     rd.add_argument("result", help="result folder written by jaxhand track")
