@@ -705,8 +705,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=_positive_int,
         default=None,
-        help="worker processes on this machine (default: one per two cores, as many as fit "
-        "in its memory at 3 GiB each)",
+        help="worker processes on this machine (default: one per core, as many as fit in "
+        "its memory at 3 GiB each)",
     )
     where.add_argument(
         "--scheduler",

@@ -762,14 +762,14 @@ def _mean_outlier_share(quality_csv: Path):
 
 
 def local_workers() -> tuple[int, int]:
-    """(workers, bytes of memory each) for a LocalCluster on this machine: one process per two
-    cores (a tracking process keeps about two busy: the host's segmentation and XLA's threads;
-    on two cores one worker tracked more recordings an hour than two), as many as
-    :data:`WORKER_MEMORY` fits in its memory (cgroup limits included)."""
+    """(workers, bytes of memory each) for a LocalCluster on this machine: one process per
+    core (a process's host work, the segmentation, runs on one core, so more processes keep
+    the cores busy; docs/study.md), as many as :data:`WORKER_MEMORY` fits in its memory (cgroup
+    limits included)."""
     from dask.system import CPU_COUNT
     from distributed.system import MEMORY_LIMIT
 
-    n = max(1, min(int(CPU_COUNT) // 2, int(MEMORY_LIMIT // WORKER_MEMORY)))
+    n = max(1, min(int(CPU_COUNT), int(MEMORY_LIMIT // WORKER_MEMORY)))
     return n, int(MEMORY_LIMIT // n)
 
 
