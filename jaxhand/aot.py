@@ -8,7 +8,8 @@ several seconds for the refinement. With the cache on, :func:`call` exports a ji
 answers. The key holds the function's name, its static arguments, the structure, shapes and
 dtypes of its inputs, the versions of jax, jaxlib, equinox, lineax and optimistix, and a hash of
 jaxhand's own source, so a changed program never meets an old export. With the cache off (as in
-the tests) :func:`call` is the plain call.
+the tests), or without ``flatbuffers`` (which serialization needs), :func:`call` is the plain
+call.
 """
 
 from __future__ import annotations
@@ -33,6 +34,16 @@ _KNOWN_CALLS = tuple(f"lapack_{t}{k}_ffi" for t in "sd" for k in _LAPACK)
 here, since an export is only ever loaded by the versions that wrote it (its key)."""
 
 _loaded: dict[str, Callable] = {}
+
+
+@functools.cache
+def _serializable() -> bool:
+    """Whether jax.export can serialize here (it needs the ``flatbuffers`` package)."""
+    try:
+        import flatbuffers  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 @functools.cache
@@ -114,7 +125,7 @@ def call(name: str, fn, args: tuple, kwargs: Mapping, static: Mapping, out_templ
     whose structure rebuilds the output; ``compiler_options``: XLA's, as ``fn`` is jitted with.
     """
     folder = compile_cache.current()
-    if folder is None:
+    if folder is None or not _serializable():
         return fn(*args, **kwargs, **static)
     leaves, treedef = jax.tree_util.tree_flatten((args, dict(kwargs)))
     key = _key(name, static, treedef, leaves)
