@@ -227,7 +227,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
         raise _Refused(problem)
     run = track_recording(rec, args.out, config=config, resume=args.resume, stop=args.frames,
                           progress=not args.quiet, hand=args.hand, overwrite=args.overwrite,
-                          colour_model=args.colour_model)  # fmt: skip
+                          colour_model=args.colour_model, shape=args.shape)  # fmt: skip
     t = run["timings"]
     print(
         f"tracked {run['frames_done']}/{run['n_frames']} frames of {args.recording} -> {args.out}"
@@ -377,10 +377,6 @@ def _cmd_track_many(args: argparse.Namespace) -> int:
     recordings = study.find_recordings(source, exclude=[args.out])
     print(f"{len(recordings)} recordings in {source}; settings from "
           f"{config_path or 'the defaults of jaxhand track'}", file=sys.stderr)  # fmt: skip
-    if any(config.notes_for(r.name) for r in recordings):
-        print("note: the [subjects] shape files are ignored (jaxhand does not read shape "
-              "files yet): each hand's proportions are fitted from its start",
-              file=sys.stderr)  # fmt: skip
     if args.dry_run:
         words = {"track": "to track", "resume": "to resume", "skip": "finished: skipped",
                  "fail": "fails"}  # fmt: skip
@@ -599,6 +595,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PATH",
         help="without init.json, start from MediaPipe's landmarks on the colour image (as "
         "jaxhand init --colour-model); the depth detector when it cannot",
+    )
+    tr.add_argument(
+        "--shape",
+        default=None,
+        metavar="FILE",
+        help="the subject's hand shape, used as it is (a run.json of an earlier jaxhand track, "
+        "or its folder): one shape for all of a subject's sessions",
     )
     tr.add_argument(
         "--degrees",

@@ -7,6 +7,7 @@ scripts can call it too. The result folder layout is :mod:`jaxhand.results`'.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import platform
@@ -27,6 +28,7 @@ __all__ = [
     "choose_hand",
     "health_line",
     "render_results",
+    "read_shape",
     "run_health",
     "shape_from_run",
     "track_recording",
@@ -234,6 +236,7 @@ def track_recording(
     overwrite: bool = False,
     on_error: str = "raise",
     colour_model=None,
+    shape=None,
 ) -> dict:
     """Track ``recording`` (a path or an open ``Recording``) into the folder ``out``.
 
@@ -247,7 +250,10 @@ def track_recording(
     ``on_error="skip"`` (for a path) tracks past unreadable frames: such a frame has no data,
     keeps the pose, and is flagged in quality.csv (``no_data``, ``frame_flags`` unreadable).
     Without init.json the start is detected (``Tracker.detect_start``; from MediaPipe's
-    landmarks with ``colour_model``, a model path or True). Returns the run summary also
+    landmarks with ``colour_model``, a model path or True). ``shape``: the subject's hand shape
+    (a ``HandShape``, or a file :func:`read_shape` reads), used as it is instead of fitting
+    proportions to the start; its handedness is the hand tracked. A resumed run keeps the
+    shape it was given. Returns the run summary also
     written to ``run.json``, with its ``health`` (:func:`run_health`). A recording that cannot
     be read stops the run with a clear error, keeping every result written so far.
     """
@@ -262,12 +268,27 @@ def track_recording(
     config = TrackerConfig() if config is None else config
     n = len(rec) if stop is None else min(int(stop), len(rec))
     previous = _previous_run(out) if resume else {}
+    shape_source = "fitted to the start's keypoints"
+    if shape is None and previous.get("shape_source", shape_source) != shape_source:
+        shape, shape_source = shape_from_run(previous), previous["shape_source"]
+    elif isinstance(shape, str | os.PathLike):
+        shape, shape_source = read_shape(shape), str(_absolute(shape))
+    elif shape is not None:
+        shape_source = "given"
+    if shape is not None:
+        config = dataclasses.replace(config, fit_shape=False)
+        if hand is not None and hand != shape.handedness:
+            raise ValueError(f"the shape ({shape_source}) is of a {shape.handedness} hand, not "
+                             f"the {hand} one --hand names")  # fmt: skip
+        hand = shape.handedness
     if hand is None and previous.get("handedness") in ("left", "right"):
         side, side_source = previous["handedness"], previous.get("hand_source", "the run's")
     else:
         side, side_source = choose_hand(rec, hand)
+    if shape is not None:
+        side_source = "the shape"
     _check_resume(out, previous, rec, side)
-    tracker = Tracker(config, shape=H.HandShape.default(handedness=side))
+    tracker = Tracker(config, shape=shape or H.HandShape.default(handedness=side))
     run_info = {
         "recording": str(_absolute(rec.path)),
         "format": rec.format,
@@ -292,7 +313,7 @@ def track_recording(
                   file=sys.stderr)  # fmt: skip
         start_init = tracker.detect_start(rec, either_hand=side_source == "default",
                                           colour_model=colour_model)  # fmt: skip
-        if start_init["hand"] != side or side_source == "default":
+        if shape is None and (start_init["hand"] != side or side_source == "default"):
             side, side_source = start_init["hand"], "detected"
             tracker.shape = H.HandShape.default(handedness=side)
             run_info["hand_source"] = side_source
@@ -305,7 +326,7 @@ def track_recording(
                           resume=resume, extend=True)  # fmt: skip
     writer.update_run(shape={k: np.asarray(getattr(tracker.shape, k)).tolist()
                              for k in ("lengths", "radii", "palm_axes", "attachments")},
-                      handedness=tracker.shape.handedness)  # fmt: skip
+                      handedness=tracker.shape.handedness, shape_source=shape_source)  # fmt: skip
     start = writer.done
     if 0 < start < n:  # resume: replay the host segmentation, restart from the last pose written
         centres = np.load(out / ".parts_centre.npy", mmap_mode="r")
@@ -440,6 +461,36 @@ def read_run(out) -> dict:
     if not isinstance(run, dict) or "shape" not in run:
         raise ValueError(f"{path}: not a run of jaxhand track (no hand shape)")
     return run
+
+
+def read_shape(path) -> H.HandShape:
+    """A subject's hand shape from a file: a ``run.json`` of ``jaxhand track`` (its ``shape``
+    and ``handedness``), a result folder holding one, or any JSON file with those two keys
+    (lengths, radii, palm axes and attachments in mm, as ``run.json`` writes them)."""
+    path = Path(path).expanduser()
+    if path.is_dir():
+        path = path / "run.json"
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such shape file (a run.json of jaxhand track, or its "
+                         "folder)") from None  # fmt: skip
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not JSON ({e.msg}, line {e.lineno})") from None
+    keys = ("lengths", "radii", "palm_axes", "attachments")
+    s = data.get("shape") if isinstance(data, dict) else None
+    if not isinstance(s, dict) or any(k not in s for k in keys):
+        raise ValueError(f"{path}: holds no hand shape (a 'shape' with {', '.join(keys)})")
+    sizes = {"lengths": (16,), "radii": (16,), "palm_axes": (3,), "attachments": (5, 3)}
+    for k, size in sizes.items():
+        a = np.asarray(s[k], float)
+        low = {"lengths": a <= 0, "palm_axes": a <= 0, "radii": a < 0}.get(k, False)
+        if a.shape != size or not np.all(np.isfinite(a)) or np.any(low):
+            raise ValueError(f"{path}: the shape's {k} must be {size} finite values in mm"
+                             f"{'' if k == 'attachments' else ', none negative'}")  # fmt: skip
+    if data.get("handedness", "right") not in ("left", "right"):
+        raise ValueError(f"{path}: handedness must be 'left' or 'right'")
+    return shape_from_run(data)
 
 
 def shape_from_run(run: dict) -> H.HandShape:

@@ -306,15 +306,18 @@ class StudyConfig:
         entry = self.subject(name)
         return entry[1].get("hand", self.hand) if entry else self.hand
 
-    def notes_for(self, name: str) -> str:
-        """What the study's settings for ``name`` say that is not acted on (a shape file)."""
+    def shape_for(self, name: str) -> str | None:
+        """The shape file of ``name``'s subject (``jaxhand track --shape``), None without one."""
         entry = self.subject(name)
-        if not entry or "shape" not in entry[1]:
-            return ""
-        shape = entry[1]["shape"]
-        there = "" if Path(shape).exists() else " (no such file yet)"
-        return (f"shape {shape}{there} ignored: jaxhand does not read shape files yet; the "
-                "hand's proportions are fitted from its start")  # fmt: skip
+        return entry[1].get("shape") if entry else None
+
+    def tracker_config_for(self, name: str):
+        """The ``TrackerConfig`` ``name`` is tracked with: :meth:`tracker_config`, not fitting
+        the hand's proportions where its subject's shape is given (as ``--shape`` does)."""
+        import dataclasses
+
+        config = self.tracker_config()
+        return dataclasses.replace(config, fit_shape=False) if self.shape_for(name) else config
 
 
 def _matches(pattern: str, name: str) -> bool:
@@ -581,12 +584,11 @@ def plan_study(recordings: Sequence[StudyRecording], out_root, config: StudyConf
     ``frames_done``. A result is finished when run.json says ``finished``, ``frames_done`` is
     its ``n_frames``, and those are all the frames the study asks for."""
     out_root = Path(os.path.abspath(Path(out_root).expanduser()))
-    settings = _normal(config.tracker_config().to_dict())
     plan = []
     for r in recordings:
         out = out_root / r.name
         item = {"name": r.name, "path": r.path, "result": str(out), "action": "track",
-                "error": "", "note": config.notes_for(r.name), "frames_done": 0,
+                "error": "", "note": "", "frames_done": 0,
                 "hand": config.hand_for(r.name)}  # fmt: skip
         plan.append(item)
         if r.problem:
@@ -608,6 +610,7 @@ def plan_study(recordings: Sequence[StudyRecording], out_root, config: StudyConf
             item.update(action="fail", error=f"{out}: holds a result of {before}, not of "
                         f"{r.path}: remove it, or choose another OUTROOT")  # fmt: skip
             continue
+        settings = _normal(config.tracker_config_for(r.name).to_dict())
         if "config" in run and _normal(run["config"]) != settings:
             item.update(action="fail", error=f"{out}: was tracked with other tracker settings "
                         "than the study's: remove it to track it again with these, or choose "
@@ -660,7 +663,7 @@ def track_one(name: str, path: str, out: str, config: StudyConfig,
     t0 = time.perf_counter()
     _use_cache(cache_dir)
     hand = config.hand_for(name)
-    notes = [config.notes_for(name)]
+    notes = []
     rec = None
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("default")
@@ -675,9 +678,10 @@ def track_one(name: str, path: str, out: str, config: StudyConfig,
             problem = depth_unit_problem(rec)
             if problem:
                 raise ValueError(problem)
-            track_recording(rec, out, config=config.tracker_config(), resume=True,
+            track_recording(rec, out, config=config.tracker_config_for(name), resume=True,
                             stop=config.frames, progress=False, hand=hand,
-                            colour_model=config.colour_model)  # fmt: skip
+                            colour_model=config.colour_model,
+                            shape=config.shape_for(name))  # fmt: skip
             status, error, trace = "done", "", ""
         except Exception as e:  # reported in the summary; the other recordings go on
             status, error, trace = "failed", _study_words(_message(e), e), traceback.format_exc()

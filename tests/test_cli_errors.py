@@ -322,3 +322,33 @@ def test_demo_then_degrees_filter_and_exports_as_a_user_runs_them(rec, tmp_path,
     pytest.importorskip("ndx_pose")
     assert main(["export", str(out), "--to", "nwb"]) == 0
     assert (out / "export" / "res.nwb").stat().st_size > 0
+
+
+def test_a_subjects_shape_carries_to_another_session(rec, full, tmp_path, capsys):
+    run = json.loads((full / "run.json").read_text())
+    assert run["shape_source"] == "fitted to the start's keypoints"
+    shape = {k: (np.asarray(v) * 1.1).tolist() for k, v in run["shape"].items()}
+    file = tmp_path / "s01.json"
+    file.write_text(json.dumps({"shape": shape, "handedness": run["handedness"]}))
+    out = tmp_path / "session2"
+    args = ["track", str(rec), "--out", str(out), "--frames", "1", "--shape", str(file), *FAST]
+    assert main(args) == 0
+    again = json.loads((out / "run.json").read_text())
+    assert again["shape_source"] == str(file) and not again["config"]["fit_shape"]
+    np.testing.assert_allclose(again["shape"]["lengths"], shape["lengths"], rtol=1e-6)
+    # resumed without --shape, the run keeps the shape it was given
+    assert main(["track", str(rec), "--out", str(out), "--resume", *FAST]) == 0
+    resumed = json.loads((out / "run.json").read_text())
+    assert resumed["shape"] == again["shape"] and resumed["frames_done"] == 3
+    # a result folder is a shape file too; a shape of the other hand than --hand is refused
+    other = "left" if run["handedness"] == "right" else "right"
+    capsys.readouterr()
+    args = ["track", str(rec), "--out", str(tmp_path / "x"), "--shape", str(full), "--hand",
+            other, *FAST]  # fmt: skip
+    assert main(args) == 2
+    one_line_error(capsys, "--hand", run["handedness"])
+    (tmp_path / "bad.json").write_text(json.dumps({"shape": {"lengths": [1.0]}}))
+    args = ["track", str(rec), "--out", str(tmp_path / "y"), "--shape",
+            str(tmp_path / "bad.json"), *FAST]  # fmt: skip
+    assert main(args) == 2
+    one_line_error(capsys, "bad.json", "no hand shape")

@@ -132,8 +132,10 @@ def test_the_study_config_says_what_jaxhand_track_options_say(tmp_path):
     assert (config.fps, config.frames, config.path) == (15.0, 2, str(tmp_path / "study.toml"))
     assert config.hand_for("s01/session3") == "left" and config.hand_for("s02_b") == "left"
     assert config.hand_for("s03") == "right"
-    assert "shapes/s01.json (no such file yet) ignored" in config.notes_for("s01/session1")
-    assert config.notes_for("s03") == ""
+    assert config.shape_for("s01/session1") == str(tmp_path / "shapes" / "s01.json")
+    assert config.shape_for("s03") is None
+    assert not config.tracker_config_for("s01/session1").fit_shape
+    assert config.tracker_config_for("s03") == config.tracker_config()
     assert read_study_config(_write(tmp_path, "")) == StudyConfig(path=str(tmp_path / "x.toml"))
     # the small configuration of this file, as a file
     small = read_study_config(_write(tmp_path, SMALL_TOML))
