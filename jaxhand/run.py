@@ -36,12 +36,15 @@ __all__ = [
 
 
 class Progress:
-    """A one-line progress bar on a stream: frames done, frames per second, time left."""
+    """A one-line progress bar on a stream: ``unit`` done of all, their rate (per second, or
+    with ``per_hour`` per hour) and the time left."""
 
-    def __init__(self, total: int, *, stream=None, label: str = "tracking", enabled=True):
+    def __init__(self, total: int, *, stream=None, label: str = "tracking", enabled=True,
+                 unit: str = "frames", per_hour: bool = False):  # fmt: skip
         self.total, self.label = int(total), label
         self.stream = sys.stderr if stream is None else stream
         self.enabled = enabled
+        self.unit, self.per_hour = unit, per_hour
         self.t0 = time.perf_counter()
         self.done0 = None
 
@@ -53,15 +56,16 @@ class Progress:
             rate = float("nan")
         else:
             dt = time.perf_counter() - self.t0
-            rate = (done - self.done0) / dt if dt > 0 else float("nan")
+            rate = (done - self.done0) / dt if dt > 0 and done > self.done0 else float("nan")
         left = (self.total - done) / rate if rate and rate == rate and rate > 0 else float("nan")
         width = 30
         fill = int(width * done / max(self.total, 1))
         bar = "#" * fill + "-" * (width - fill)
         eta = "?" if left != left else f"{int(left) // 60}:{int(left) % 60:02d}"
-        fps = "?" if rate != rate else f"{rate:.2f}"
-        self.stream.write(f"\r{self.label} [{bar}] {done}/{self.total}  {fps} frames/s  "
-                          f"{eta} left  {note}   ")  # fmt: skip
+        scale, per = (3600.0, "h") if self.per_hour else (1.0, "s")
+        speed = "?" if rate != rate else f"{rate * scale:.2f}"
+        self.stream.write(f"\r{self.label} [{bar}] {done}/{self.total} {self.unit}  {speed}/{per}"
+                          f"  {eta} left  {note[:60]}   ")  # fmt: skip
         self.stream.flush()
 
     def close(self) -> None:

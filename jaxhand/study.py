@@ -796,33 +796,6 @@ def _cell(v):
     return " ".join(v.split()) if isinstance(v, str) else v
 
 
-class _StudyBar:
-    """``run.Progress`` over recordings: done of all, recordings per hour, time left."""
-
-    def __init__(self, total: int, *, enabled: bool):
-        from jaxhand.run import Progress
-
-        self._bar = Progress(total, label="study", enabled=enabled)
-
-    def update(self, done: int, note: str = "") -> None:
-        bar = self._bar
-        if not bar.enabled:
-            return
-        if bar.done0 is None:
-            bar.done0, bar.t0 = done, time.perf_counter()
-        dt = time.perf_counter() - bar.t0
-        rate = (done - bar.done0) / dt * 3600 if dt > 0 and done > bar.done0 else None
-        left = "?" if not rate else f"{int((bar.total - done) / rate * 60)} min"
-        per_h = "?" if not rate else f"{rate:.1f}"
-        fill = int(30 * done / max(bar.total, 1))
-        bar.stream.write(f"\rstudy [{'#' * fill}{'-' * (30 - fill)}] {done}/{bar.total} "
-                         f"recordings  {per_h}/h  {left} left  {note[:40]}   ")  # fmt: skip
-        bar.stream.flush()
-
-    def close(self) -> None:
-        self._bar.close()
-
-
 _DEFAULT_CACHE = object()
 
 
@@ -884,7 +857,10 @@ def track_many(
     write_summary(list(rows.values()), summary)
     if not todo:
         return sorted(rows.values(), key=lambda r: r["name"])
-    bar = _StudyBar(len(plan), enabled=progress)
+    from jaxhand.run import Progress
+
+    bar = Progress(len(plan), label="study", enabled=progress, unit="recordings",
+                   per_hour=True)  # fmt: skip
     with _client(client, scheduler, slurm, workers, len(todo), dashboard) as c:
         if progress:
             _say_dashboard(c)
