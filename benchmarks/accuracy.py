@@ -7,7 +7,7 @@ times, each *draw* k with the host RANSAC's seed and the refinement's point samp
 (``TrackerConfig(seed=k)``, ``RefineConfig().replace(data__seed=k)``; draw 0 is exactly what
 ``jaxhand track --hypotheses 20,5,81`` runs), and reports every draw, the median over draws
 and how many draws meet the tracker issue's done-when (mean keypoint error <= 10 mm, GOOD
->= 80 %, BAD <= 5 %; DESIGN.md grades).
+>= 80 %, BAD <= 5 %; docs/design.md grades).
 A draw reproduces bit for bit on one machine and installation, not across them: on a fresh
 machine (another CPU, a fresh install) the same configuration's ``flex`` draw 0 graded 76 % GOOD,
 15 % BAD, where the previous machine's had 88 / 6 — a rounding differs, a near-tie flips, and

@@ -8,7 +8,7 @@ For each recording: ``Tracker.detect_start`` (``jaxhand.detect``, the default ``
 the right hand: every suite hand is a right one) on frame 0, its mean keypoint error against the
 truth and its wall time (the first detection of a camera includes compiling the search for it,
 so the steady-state time is measured by detecting the same frame again); then the default
-tracker from the detected start for ``--frames`` frames, each graded (DESIGN.md). Reported: the
+tracker from the detected start for ``--frames`` frames, each graded (docs/design.md). Reported: the
 share of recordings GOOD within 5 frames (the initialisation issue's target: ≥ 90 %), the
 detection error, and the frame of the first GOOD. Resumable: one JSON per recording under
 ``OUT/detect_start_SUITE/``; the summary ``OUT/detect_start_SUITE.md`` and ``.json``.

@@ -7,8 +7,8 @@ the ground-truth keypoints of frame k − 1 (``fit.fit_keypoints``, the tracker'
 shape), the palm's velocity from the truth of frames k − 2 and k − 1 (``--predict``) — through
 the tracker's own ``Tracker.step``: host segmentation (its memory of table, arm and ball carried
 along the truth), max-sum, collision correction and, with ``--config refine``, the refinement.
-Each frame is graded (DESIGN.md) against frame k's truth; a frame that fails here fails the step
-even from the best start, so its cause lies in the objective or the data, not in the run's
+Each frame is graded (docs/design.md) against frame k's truth; a frame that fails here fails the
+step even from the best start, so its cause lies in the objective or the data, not in the run's
 history (our ``reach``: one step from the truth flings a just-hidden thumb 48–56 mm, frames
 94–95, pulled by ball pixels labelled skin).
 

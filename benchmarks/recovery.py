@@ -8,7 +8,7 @@
 k − 1 (the hand model fitted to its keypoints) turned 45° about a random axis through the palm
 and moved 80 mm in a random direction, and tracks ``--after`` frames, once with recovery
 (``jaxhand.recovery``) and once without. A case recovers when a frame within the first 10 is
-GOOD (DESIGN.md); the initialisation issue's target: ≥ 90 % of cases.
+GOOD (docs/design.md); the initialisation issue's target: ≥ 90 % of cases.
 ``--free``: every recording from its ``init.json``, with recovery and without: BAD frames
 (target: recovery at least halves them), frames flagged lost, re-initialisations.
 Per frame the fit score (``quality["fit_score"]``), the flags and the grade are kept, so the

@@ -2,7 +2,7 @@
 broken down by world factor, for free runs (``accuracy.py --suite``) and one step from the truth
 (``from_truth.py --suite``).
 
-Per recording: mean keypoint error, GOOD / OK / BAD (DESIGN.md), BAD frames by cause, the
+Per recording: mean keypoint error, GOOD / OK / BAD (docs/design.md), BAD frames by cause, the
 convention-free joint-bend error and correlation over time (``jaxhand.bend``), frames lost (BAD)
 and the mean frames to recover (a BAD stretch's length until the next GOOD frame). Pooled: over
 all frames of all recordings. By factor: the same pooled over the recordings sharing a value of

@@ -1,4 +1,4 @@
-"""Joint bend from keypoints alone: a convention-free joint angle (DESIGN.md, Evaluation).
+"""Joint bend from keypoints alone: a convention-free joint angle (docs/design.md, Evaluation).
 
 The bend at each of the 15 joints is the angle, in degrees, between the bone into the joint and
 the bone out of it: 0 for a straight joint, up to 180. For the MCPs and the thumb's CMC the bone

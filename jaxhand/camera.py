@@ -1,6 +1,6 @@
 """Pinhole camera: intrinsics, depth image -> point cloud, points -> pixels.
 
-Conventions (DESIGN.md): millimetres; camera frame x right, y down, z forward; pixel (u, v) is
+Conventions (docs/design.md): millimetres; camera frame x right, y down, z forward; pixel (u, v) is
 (column, row). Depth and colour are registered, so one set of intrinsics serves both.
 
 Every function exists twice with equal results: a NumPy version for the host (segmentation,
@@ -130,7 +130,7 @@ class Intrinsics:
 
 
 KINECT_V1 = Intrinsics(width=640, height=480, fx=525.0, fy=525.0, cx=319.5, cy=239.5)
-"""Kinect v1 / PrimeSense default (DESIGN.md), used when a recording has no camera.json."""
+"""Kinect v1 / PrimeSense default (docs/design.md), used when a recording has no camera.json."""
 
 REALSENSE_D435 = Intrinsics(width=640, height=480, fx=385.0, fy=385.0, cx=319.5, cy=239.5)
 """Intel RealSense D435 depth stream at 640×480, colour aligned to depth: fx ≈ fy ≈ 385 is

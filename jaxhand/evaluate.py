@@ -1,4 +1,4 @@
-"""Evaluation against ground truth: the measured form of the thesis's grades (§3.1, DESIGN.md).
+"""Evaluation against ground truth: the measured form of the thesis's grades (§3.1, docs/design.md).
 
 * keypoint error: Euclidean distance (mm) of each of the 21 keypoints; mean, per keypoint,
   per finger;

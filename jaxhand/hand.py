@@ -379,7 +379,7 @@ def forward_keypoints(pose: KinematicPose, shape: HandShape) -> jax.Array:
 
 
 def angle_table(angles) -> dict[str, np.ndarray]:
-    """(…, 15, 3) angles -> {column name: values}, in the DESIGN.md column order."""
+    """(…, 15, 3) angles -> {column name: values}, in the docs/design.md column order."""
     a = np.asarray(angles)
     flat = a.reshape(*a.shape[:-2], N_JOINTS * 3)
     return {name: flat[..., i] for i, name in enumerate(ANGLE_COLUMNS)}

@@ -2,7 +2,7 @@
 
 Layout of ``OUT/`` (radians and millimetres, camera frame; one row per tracked frame)::
 
-    angles.csv      frame, time, the 45 joint-angle columns of DESIGN.md, elbow_flexion
+    angles.csv      frame, time, the 45 joint-angle columns of docs/design.md, elbow_flexion
     keypoints.csv   frame, time, <keypoint>_x, _y, _z for the 21 keypoints (MediaPipe order),
                     then <keypoint>_confidence for each, in [0, 1] (``jaxhand.confidence``)
     keypoints.npy   float32 (T, 21, 3); row i is the recording's i-th frame, NaN until tracked

@@ -1,4 +1,5 @@
-"""The hand model's static structure (§2.4, DESIGN.md): parts, tree, joints, keypoints, free DoF.
+"""The hand model's static structure (§2.4, docs/design.md): parts, tree, joints, keypoints,
+free DoF.
 
 Parts (tree root first)::
 
@@ -67,7 +68,7 @@ N_JOINTS = 15
 JOINT_LABELS: tuple[str, ...] = tuple(f"{f}_{j}" for f in FINGERS for j in JOINT_NAMES[f])
 ANGLE_KINDS = ("flexion", "abduction", "twist")
 ANGLE_COLUMNS: tuple[str, ...] = tuple(f"{j}_{k}" for j in JOINT_LABELS for k in ANGLE_KINDS)
-"""The 45 angle column names of DESIGN.md, row-major over (joint, kind)."""
+"""The 45 angle column names of docs/design.md, row-major over (joint, kind)."""
 
 KEYPOINT_NAMES: tuple[str, ...] = (
     "wrist",

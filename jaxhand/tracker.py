@@ -147,7 +147,7 @@ class FrameResult:
     confidence: np.ndarray = dataclasses.field(default_factory=lambda: np.full(21, np.nan))
 
     def angle(self, name: str) -> float:
-        """One angle by its DESIGN.md column name, e.g. ``index_mcp_flexion``."""
+        """One angle by its docs/design.md column name, e.g. ``index_mcp_flexion``."""
         return float(self.angles.reshape(-1)[H.ANGLE_COLUMNS.index(name)])
 
     @property
@@ -232,7 +232,7 @@ class Tracker:
         if found is None:
             raise ValueError(
                 f"{recording.path}: no hand found in frame {frame.index}: give its 21 keypoints "
-                "in init.json (DESIGN.md), or start at another frame"
+                "in init.json (docs/design.md), or start at another frame"
             )
         return {
             "frame": int(frame.index),

@@ -1,4 +1,4 @@
-"""Recording readers and writer (DESIGN.md, "Recording folder").
+"""Recording readers and writer (docs/design.md, "Recording folder").
 
 Read any supported layout lazily, frame by frame, with :func:`open_recording`; write the native
 folder with :class:`RecordingWriter` / :func:`write_recording` (or ``.npz`` with

@@ -1,6 +1,6 @@
 """Folder reader: the native recording folder, and a flat folder of numbered depth PNGs.
 
-- ``native`` (DESIGN.md, "Recording folder"): ``REC/depth/NNNNNN.png`` (uint16 counts),
+- ``native`` (docs/design.md, "Recording folder"): ``REC/depth/NNNNNN.png`` (uint16 counts),
   optional ``color/`` (same names), ``camera.json``, ``timestamps.csv``, ``init.json``,
   ``groundtruth/keypoints.npy``.
 - ``folder``: numbered 16-bit depth PNGs side by side (``0.png``, ``30.png``, ...), e.g. the

@@ -1,4 +1,4 @@
-""":class:`Frame`, the one frame model every reader delivers (DESIGN.md, "Recording folder").
+""":class:`Frame`, the one frame model every reader delivers (docs/design.md, "Recording folder").
 
 Depth in millimetres (float32, 0 = no data), optional registered RGB colour, a timestamp in
 seconds and the frame's own number, whatever the layout on disk.

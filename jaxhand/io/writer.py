@@ -1,4 +1,4 @@
-"""Writers: the native recording folder of DESIGN.md, and ``.npz``.
+"""Writers: the native recording folder of docs/design.md, and ``.npz``.
 
 Native folder written by :class:`RecordingWriter`::
 

@@ -1,6 +1,6 @@
 """Synthetic RGB-D recordings with ground truth (the §2.9 scene, a Kinect v1, 13 motions).
 
-``make_recording("reach", "out/reach", seed=0)`` writes a recording folder (DESIGN.md) with::
+``make_recording("reach", "out/reach", seed=0)`` writes a recording folder (docs/design.md) with::
 
     groundtruth/keypoints.npy   float32 (T, 21, 3) mm, MediaPipe order, camera frame
     groundtruth/angles.npy      float32 (T, 15, 3) rad, (f, a, t) per joint (hand.JOINT_LABELS)
