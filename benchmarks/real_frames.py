@@ -100,12 +100,14 @@ def nyu_fit_target(gt14) -> np.ndarray:
     return kp
 
 
-def step_from(item: dict, keypoints) -> tuple[np.ndarray, dict]:
-    """One default tracker step on the frame from a start at ``keypoints`` (21, 3): the
-    refined keypoints and the step's quality."""
+def step_from(item: dict, keypoints, hand: str = "right") -> tuple[np.ndarray, dict]:
+    """One default tracker step on the frame from a start at ``keypoints`` (21, 3) of a
+    ``hand`` ("left" or "right", the model the start was fitted with): the refined keypoints
+    and the step's quality."""
+    from jaxhand import hand as H
     from jaxhand.tracker import Tracker, TrackerConfig
 
-    tracker = Tracker(TrackerConfig())
+    tracker = Tracker(TrackerConfig(), shape=H.HandShape.default(handedness=hand))
     rec, frame = item["rec"], item["rec"][item["pos"]]
     init = {"frame": int(frame.index), "keypoints_mm": np.asarray(keypoints).tolist()}
     state = tracker.prepare(rec, init=init, train_skin=False)
@@ -148,7 +150,7 @@ def run_one(item: dict) -> dict:
                     n_points=found.n_points, hand_point=found.hand_point.tolist())  # fmt: skip
         put(label, found.keypoints, t, **info)
         t0 = time.perf_counter()
-        kp, q = step_from(item, found.keypoints)
+        kp, q = step_from(item, found.keypoints, found.handedness)
         put(f"{label} + step", kp, time.perf_counter() - t0, **q)
     target = nyu_fit_target(item["gt14"]) if "gt14" in item else item["gt21"]
     t0 = time.perf_counter()
