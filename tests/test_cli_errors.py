@@ -13,6 +13,7 @@ import shutil
 
 import numpy as np
 import pytest
+from result_files import result_files
 
 from jaxhand.cli import main
 from jaxhand.synth import make_recording
@@ -54,18 +55,6 @@ def full(rec, tmp_path_factory):
     out = tmp_path_factory.mktemp("full") / "res"
     assert main(["track", str(rec), "--out", str(out), *FAST]) == 0
     return out
-
-
-def _result_files(out):
-    names = ["angles.csv", "keypoints.csv", "arm.csv", "ball.csv", "keypoints.npy"]
-    data = {n: (out / n).read_bytes() for n in names}
-    z = np.load(out / "parts.npz")
-    data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
-    q = (out / "quality.csv").read_text().splitlines()
-    cols = q[0].split(",")
-    keep = [i for i, c in enumerate(cols) if c not in ("host_ms", "device_ms")]
-    data["quality"] = [[row.split(",")[i] for i in keep] for row in q]
-    return data
 
 
 def test_a_run_ends_with_its_health_and_stores_absolute_paths(trial, rec, tmp_path, capsys):
@@ -111,7 +100,7 @@ def test_resume_extends_a_trial_run_to_the_whole_recording(trial, full, rec, tmp
     shutil.copytree(trial, out)
     assert main(["track", str(rec), "--out", str(out), "--resume", *FAST]) == 0
     assert "tracked 3/3 frames" in capsys.readouterr().out
-    assert _result_files(out) == _result_files(full)
+    assert result_files(out) == result_files(full)
     assert json.loads((out / "run.json").read_text())["health"]["frames"] == 3
 
 

@@ -19,8 +19,8 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
 import pytest
+from result_files import result_files
 
 from jaxhand import study
 from jaxhand.cli import main
@@ -34,18 +34,7 @@ SMALL_TOML = '[tracker]\nthesis = true\nhypotheses = "4,2,9"\n'
 
 
 def _result_files(out):
-    """A result folder's contents, but for the timings (quality.csv's host_ms and device_ms)
-    and run.json (timings, dates)."""
-    names = ["angles.csv", "keypoints.csv", "arm.csv", "ball.csv", "keypoints.npy"]
-    data = {n: (out / n).read_bytes() for n in names}
-    z = np.load(out / "parts.npz")
-    data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
-    q = (out / "quality.csv").read_text().splitlines()
-    cols = q[0].split(",")
-    keep = [i for i, c in enumerate(cols) if c not in ("host_ms", "device_ms")]
-    data["quality"] = [[row.split(",")[i] for i in keep] for row in q]
-    data["names"] = sorted(p.name for p in out.iterdir())
-    return data
+    return result_files(out, listing=True)
 
 
 def _summary(out_root):

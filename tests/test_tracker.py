@@ -7,6 +7,7 @@ import jax
 import jax.monitoring
 import numpy as np
 import pytest
+from result_files import result_files
 
 from jaxhand import refine
 from jaxhand import tracker as tracker_module
@@ -85,19 +86,6 @@ def test_frame_of_zeros_is_flagged_not_fatal(recording):
     assert "no_data" not in after.flags
 
 
-def _result_files(out):
-    names = ["angles.csv", "keypoints.csv", "arm.csv", "ball.csv", "keypoints.npy"]
-    data = {n: (out / n).read_bytes() for n in names}
-    z = np.load(out / "parts.npz")
-    data |= {f"parts.{k}": z[k].tobytes() for k in z.files}
-    q = (out / "quality.csv").read_text().splitlines()
-    # timings differ between runs; everything else must not
-    cols = q[0].split(",")
-    keep = [i for i, c in enumerate(cols) if c not in ("host_ms", "device_ms")]
-    data["quality"] = [[row.split(",")[i] for i in keep] for row in q]
-    return data
-
-
 def _interrupted_run(recording, out, config, monkeypatch, at: int) -> None:
     """Track into ``out`` with a Ctrl-C during frame ``at``."""
     step = Tracker.step
@@ -119,7 +107,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(recording, tmp_path, monke
     assert len((tmp_path / "b" / "angles.csv").read_text().splitlines()) == 1 + 3
     run = track_recording(recording, tmp_path / "b", config=CONFIG, resume=True, progress=False)
     assert run["frames_done"] == FRAMES
-    assert _result_files(tmp_path / "a") == _result_files(tmp_path / "b")
+    assert result_files(tmp_path / "a") == result_files(tmp_path / "b")
 
 
 PREDICTED = dataclasses.replace(CONFIG, prediction=1.0)  # host-side: the same compiled step
@@ -177,7 +165,7 @@ def test_resumed_run_with_prediction_equals_uninterrupted(recording, tmp_path, m
     assert a["config"]["prediction"] == 1.0
     _interrupted_run(recording, tmp_path / "b", PREDICTED, monkeypatch, 4)
     track_recording(recording, tmp_path / "b", config=PREDICTED, resume=True, progress=False)
-    assert _result_files(tmp_path / "a") == _result_files(tmp_path / "b")
+    assert result_files(tmp_path / "a") == result_files(tmp_path / "b")
     plain = tmp_path / "plain"  # and the prediction does change the result
     track_recording(recording, plain, config=CONFIG, progress=False)
     assert not np.array_equal(np.load(plain / "keypoints.npy"),
@@ -269,4 +257,4 @@ def test_the_held_ball_is_remembered_across_a_resume(reach, tmp_path, monkeypatc
     stop = int(np.flatnonzero(held)[1]) + 1  # interrupt while it is held
     _interrupted_run(reach, tmp_path / "b", config, monkeypatch, stop)
     track_recording(reach, tmp_path / "b", config=config, resume=True, progress=False)
-    assert _result_files(a) == _result_files(tmp_path / "b")
+    assert result_files(a) == result_files(tmp_path / "b")
