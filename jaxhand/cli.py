@@ -247,13 +247,16 @@ def _after_track(args: argparse.Namespace, out) -> None:
         from jaxhand.filtering import write_degrees
 
         print(f"wrote {write_degrees(out)}")
-    if args.export:
-        from jaxhand.export import export
+    _write_exports(out, args.export, args.degrees)
 
-        for to in args.export:
-            written = export(out, to, degrees=args.degrees) if to == "csv" else export(out, to)
-            for path in written if isinstance(written, list) else [written]:
-                print(f"wrote {path}")
+
+def _write_exports(out, formats, degrees: bool) -> None:
+    """``jaxhand.export`` of ``out`` to each of ``formats``, saying what was written."""
+    from jaxhand.export import export
+
+    for to in formats:
+        for path in export(out, to, **({"degrees": degrees} if to == "csv" else {})):
+            print(f"wrote {path}")
 
 
 def _cmd_filter(args: argparse.Namespace) -> int:
@@ -270,13 +273,7 @@ def _cmd_filter(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from jaxhand.export import export
-
-    for to in args.to:
-        kw = {"degrees": args.degrees} if to == "csv" else {}
-        written = export(args.result, to, **kw)
-        for path in written if isinstance(written, list) else [written]:
-            print(f"wrote {path}")
+    _write_exports(args.result, args.to, args.degrees)
     return 0
 
 

@@ -56,6 +56,7 @@ from jaxhand.results import (
     ARM_COLUMNS,
     CONFIDENCE_COLUMNS,
     KEYPOINT_COLUMNS,
+    read_rows,
 )
 
 __all__ = ["FORMATS", "FLAG_COLUMNS", "export", "to_csv", "to_dlc", "to_nwb"]
@@ -104,7 +105,7 @@ class _Result:
             self.run: dict[str, Any] = json.loads((self.out / "run.json").read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise ValueError(f"{self.out / 'run.json'}: not valid JSON ({e})") from e
-        tables = {n: _read_csv(self.out / n) for n in _RESULT_FILES[1:]}
+        tables = {n: read_rows(self.out / n) for n in _RESULT_FILES[1:]}
         n = min(len(rows) for _, rows in tables.values())
         if n == 0:
             raise ValueError(f"{self.out}: no tracked frames yet")
@@ -162,14 +163,6 @@ class _Result:
         from jaxhand import __version__
 
         return __version__
-
-
-def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows or rows[0][:2] != ["frame", "time"]:
-        raise ValueError(f"{path}: not a jaxhand result table (no frame, time header)")
-    return rows[0], [r for r in rows[1:] if r]
 
 
 def _number(x: str) -> float:

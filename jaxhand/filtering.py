@@ -36,7 +36,7 @@ import scipy
 from scipy import signal
 
 from jaxhand import hand as H
-from jaxhand.results import ANGLE_FILE_COLUMNS, ARM_COLUMNS, KEYPOINT_COLUMNS
+from jaxhand.results import ANGLE_FILE_COLUMNS, ARM_COLUMNS, KEYPOINT_COLUMNS, read_rows
 
 __all__ = [
     "DEFAULTS",
@@ -82,21 +82,6 @@ _FUNCTIONS = {
 
 
 # --------------------------------------------------------------------------------- reading
-def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
-    """Header and body rows (strings) of a result CSV that starts with ``frame, time``."""
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows or rows[0][:2] != ["frame", "time"]:
-        raise ValueError(f"{path}: not a result table (its header must start with frame, time)")
-    header, body = rows[0], rows[1:]
-    for i, r in enumerate(body):
-        if len(r) != len(header):
-            raise ValueError(
-                f"{path}: row {i + 1} has {len(r)} cells, the header {len(header)} columns"
-            )
-    return header, body
-
-
 def _floats(path: Path, name: str, cells: Sequence[str]) -> np.ndarray:
     """A column's cells as floats, empty cells NaN."""
     try:
@@ -117,7 +102,7 @@ def read_table(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.n
     """Read a raw or filtered result CSV (``angles.csv``, ``keypoints.csv``, ...): (frame
     indices, times in s, {column: values}) with empty cells NaN."""
     path = Path(path)
-    header, body = _read_csv(path)
+    header, body = read_rows(path)
     cols = {n: _floats(path, n, [r[i] for r in body]) for i, n in enumerate(header) if i}
     times = cols.pop("time")
     return np.array(_frames(path, body), int), times, cols
@@ -126,7 +111,7 @@ def read_table(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.n
 def _flags(out: Path, names: Sequence[str]) -> tuple[set[int], dict[str, dict[int, bool]]]:
     """The frames of quality.csv and {flag: {frame: set}}; a missing column or empty cell is 0."""
     path = out / "quality.csv"
-    header, body = _read_csv(path)
+    header, body = read_rows(path)
     frames = _frames(path, body)
     result = {}
     for name in names:
@@ -274,7 +259,7 @@ def _filter_table(
     src: Path, dst: Path, filt: _Filter, quality: tuple[set[int], dict], dt: float
 ) -> dict:
     """Filter one table into ``dst`` (module doc); returns its entry of filter.json."""
-    header, body = _read_csv(src)
+    header, body = read_rows(src)
     frames = _frames(src, body)
     known, flags = quality
     missing = [f for f in frames if f not in known]
@@ -392,7 +377,7 @@ def filter_results(
     """
     out = Path(out)
     _check_folder(out)
-    header, body = _read_csv(out / "angles.csv")
+    header, body = read_rows(out / "angles.csv")
     times = _floats(out / "angles.csv", "time", [r[1] for r in body])
     dt = _sampling(out, times)
     fs = 1.0 / dt
@@ -441,7 +426,7 @@ def write_degrees(src: str | Path, dst: str | Path | None = None) -> Path:
             raise ValueError(f"{src}: not a tracking result folder (no angles.csv)")
         src = src / "angles.csv"
     dst = Path(dst) if dst is not None else src.with_name("angles_deg.csv")
-    header, body = _read_csv(src)
+    header, body = read_rows(src)
     angle = [i for i, name in enumerate(header) if name in ANGLE_FILE_COLUMNS]
     if not angle:
         raise ValueError(f"{src}: has no angle columns to convert")

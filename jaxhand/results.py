@@ -41,6 +41,7 @@ from jaxhand import hand as H
 __all__ = [
     "ResultWriter",
     "read_angles",
+    "read_rows",
     "elbow_flexion",
     "ANGLE_FILE_COLUMNS",
     "ARM_COLUMNS",
@@ -333,6 +334,23 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     return str(o)
+
+
+def read_rows(path: str | Path) -> tuple[list[str], list[list[str]]]:
+    """Header and body rows (strings) of a result CSV, whose header starts with ``frame,
+    time``; blank lines are skipped. A ValueError for another file or a row of another width."""
+    path = Path(path)
+    with path.open(newline="") as f:
+        rows = [r for r in csv.reader(f) if r]
+    if not rows or rows[0][:2] != ["frame", "time"]:
+        raise ValueError(f"{path}: not a result table (its header must start with frame, time)")
+    header, body = rows[0], rows[1:]
+    for i, r in enumerate(body):
+        if len(r) != len(header):
+            raise ValueError(
+                f"{path}: row {i + 1} has {len(r)} cells, the header {len(header)} columns"
+            )
+    return header, body
 
 
 def read_angles(out: str | Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:

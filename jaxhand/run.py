@@ -473,14 +473,15 @@ def read_shape(path) -> H.HandShape:
     (lengths, radii, palm axes and attachments in mm, as ``run.json`` writes them)."""
     path = Path(path).expanduser()
     if path.is_dir():
-        path = path / "run.json"
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such shape file (a run.json of jaxhand track, or its "
-                         "folder)") from None  # fmt: skip
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not JSON ({e.msg}, line {e.lineno})") from None
+        data = read_run(path)
+    else:
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"{path}: no such shape file (a run.json of jaxhand track, or "
+                             "its folder)") from None  # fmt: skip
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not JSON ({e.msg}, line {e.lineno})") from None
     keys = ("lengths", "radii", "palm_axes", "attachments")
     s = data.get("shape") if isinstance(data, dict) else None
     if not isinstance(s, dict) or any(k not in s for k in keys):

@@ -324,18 +324,24 @@ def _matches(pattern: str, name: str) -> bool:
     return name == pattern or name.startswith(pattern + "/") or fnmatch.fnmatchcase(name, pattern)
 
 
+def _read_toml(path, what: str) -> tuple[Path, dict]:
+    """(absolute path, contents) of a TOML file; a ValueError naming it, as ``what``, when it
+    is missing or not TOML."""
+    path = Path(os.path.abspath(Path(path).expanduser()))
+    if not path.is_file():
+        raise ValueError(f"{path}: no such {what}")
+    try:
+        return path, tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not a TOML file: {e}") from None
+
+
 def read_study_config(path) -> StudyConfig:
     """Read a study's TOML file (docs/study.md) into a :class:`StudyConfig`; paths in it are
     taken from its folder. A ValueError naming the file and the key for anything wrong: a
     syntax error, an unknown table or key, a value of the wrong kind or out of range, an
     unknown camera preset; the tracker settings are checked by building them."""
-    path = Path(os.path.abspath(Path(path).expanduser()))
-    if not path.is_file():
-        raise ValueError(f"{path}: no such study config file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not a TOML file: {e}") from None
+    path, data = _read_toml(path, "study config file")
     _known(path, "", data, _TABLES)
     for table in _TABLES:
         if table in data and not isinstance(data[table], dict):
@@ -471,13 +477,7 @@ class _Checker:
 def read_slurm_options(path) -> dict:
     """The ``[slurm]`` table of a TOML file (a study config, or a file of the cluster's own),
     checked (:func:`slurm_cluster`)."""
-    path = Path(os.path.abspath(Path(path).expanduser()))
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file of SLURM options")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not a TOML file: {e}") from None
+    path, data = _read_toml(path, "file of SLURM options")
     if not isinstance(data.get("slurm"), dict):
         raise ValueError(f"{path}: no [slurm] table (its keys are SLURMCluster's options)")
     return check_slurm_options(data["slurm"], path)
