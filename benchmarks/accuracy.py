@@ -42,19 +42,29 @@ MOTIONS = ("abduction", "flex", "reach", "cross", "fast")
 DONE_WHEN = {"mean_mm": 10.0, "good": 0.80, "bad": 0.05}  # the tracker issue's targets
 
 
-def config_for(name: str, draw: int, hypotheses: tuple[int, int, int]):
+def config_for(name: str, draw: int, hypotheses: tuple[int, int, int],
+               calibration: str | None = None):  # fmt: skip
     """The tracker configuration of a draw: ``thesis`` (max-sum alone, ``TrackerConfig.thesis``)
     or ``refine`` (the default configuration, ``jaxhand track``; the refinement's point sample
-    seeded with the draw too)."""
+    seeded with the draw too); ``calibration`` a shape-calibration mode other than the
+    default's (``jaxhand.calibrate``)."""
     from jaxhand.tracker import TrackerConfig
 
+    extra = {} if calibration is None else {"calibration": calibration}
     if name == "thesis":
-        return TrackerConfig.with_hypotheses(*hypotheses, thesis=True, seed=draw)
+        return TrackerConfig.with_hypotheses(*hypotheses, thesis=True, seed=draw, **extra)
     if name != "refine":
         raise ValueError(f"unknown config {name!r}: thesis or refine")
-    cfg = TrackerConfig.with_hypotheses(*hypotheses, seed=draw)
+    cfg = TrackerConfig.with_hypotheses(*hypotheses, seed=draw, **extra)
     step = dataclasses.replace(cfg.step, refine=cfg.step.refine.replace(data__seed=draw))
     return dataclasses.replace(cfg, step=step)
+
+
+def config_tag(args, hyp) -> str:
+    """The configuration's part of result names: ``refine``, ``thesis``, then the hypothesis
+    counts where not the thesis's and ``_cal-MODE`` with ``--calibration``."""
+    tag = args.config + hypotheses_tag(hyp)
+    return tag + (f"_cal-{args.calibration}" if args.calibration else "")
 
 
 def recording(out: Path, motion: str, subject: int) -> Path:
@@ -157,7 +167,7 @@ def run_suite(args, hyp, frames) -> int:
     from jaxhand.evaluate import evaluate_dirs, summarize
     from jaxhand.run import track_recording
 
-    tag = f"suite_{args.suite}_{args.config}" + hypotheses_tag(hyp)
+    tag = f"suite_{args.suite}_" + config_tag(args, hyp)
     rows = []
     for world in suites.selected(args.suite, args.only):
         name = suites.name(world)
@@ -166,7 +176,8 @@ def run_suite(args, hyp, frames) -> int:
         t0 = time.perf_counter()
         tracked = _finished(out, frames) is None
         if tracked:  # new, or interrupted: (re)start where it stopped
-            track_recording(rec, out, config=config_for(args.config, 0, hyp), resume=True,
+            track_recording(rec, out, config=config_for(args.config, 0, hyp, args.calibration),
+                            resume=True,
                             stop=frames, progress=False)  # fmt: skip
         if frames is None:
             report = evaluate_dirs(out, rec)
@@ -189,6 +200,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy")
     ap.add_argument("--config", default="refine", choices=("refine", "thesis"))
+    ap.add_argument(
+        "--calibration",
+        choices=("off", "initial", "online"),
+        default=None,
+        help="the shape calibration's mode (default: the configuration's)",
+    )
     ap.add_argument("--motions", default=",".join(MOTIONS))
     ap.add_argument("--subjects", default="0", help="synthetic subjects (jaxhand synth --seed)")
     ap.add_argument("--draws", default="0,1,2", help="draw seeds (module doc)")
@@ -224,7 +241,7 @@ def main(argv=None) -> int:
         ap.error("--hypotheses wants D,T,P")
     if args.suite:
         return run_suite(args, hyp, frames)
-    tag = args.config + hypotheses_tag(hyp)
+    tag = config_tag(args, hyp)
     if frames is not None:
         tag += f"_{frames}f"
     rows = []
@@ -237,7 +254,8 @@ def main(argv=None) -> int:
                 run = _finished(out, frames)
                 tracked = run is None
                 if tracked:  # new, or interrupted: (re)start where it stopped
-                    run = track_recording(rec, out, config=config_for(args.config, draw, hyp),
+                    cfg = config_for(args.config, draw, hyp, args.calibration)
+                    run = track_recording(rec, out, config=cfg,
                                           resume=True, stop=frames, progress=False)  # fmt: skip
                 if frames is None:
                     report = evaluate_dirs(out, rec)

@@ -213,6 +213,10 @@ def _tracker_config(args: argparse.Namespace):
         config = dataclasses.replace(
             config, recovery=dataclasses.replace(config.recovery, enabled=False)
         )
+    if getattr(args, "calibration", None):
+        config = dataclasses.replace(
+            config, calibration=dataclasses.replace(config.calibration, mode=args.calibration)
+        )
     return config
 
 
@@ -317,6 +321,63 @@ def _cmd_init(args: argparse.Namespace) -> int:
         how = f"{100 * d['outlier_share']:.0f} % of its {d['n_points']} pixels unexplained"
     print(f"wrote {out} ({start['hand']} hand; {how}) and {png}: check the picture, then "
           f"copy {out.name} beside the frames as init.json or track as it is")  # fmt: skip
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from jaxhand import calibrate as C
+    from jaxhand import hand as H
+    from jaxhand import viz
+    from jaxhand.io.plausible import depth_unit_problem
+    from jaxhand.run import read_shape
+
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise _Refused(f"{out} exists: --overwrite replaces it")
+    frames = None
+    if args.frames:
+        try:
+            frames = [int(x) for x in args.frames.split(",") if x.strip()]
+        except ValueError:
+            raise _Refused(
+                f"--frames wants positions such as 0,15,30, got {args.frames!r}"
+            ) from None
+    rec = _open(args, args.recording)
+    problem = depth_unit_problem(rec)
+    if problem:
+        raise _Refused(problem)
+    shape = read_shape(args.shape) if args.shape else None
+    cal, base, rec = C.calibrate_recording(rec, frames=frames, track=args.track,
+                                           config=_tracker_config(args), shape=shape,
+                                           hand=args.hand, progress=not args.quiet)  # fmt: skip
+    doc = cal.to_dict()
+    doc |= {"recording": str(Path(rec.path).resolve()),
+            "start_shape": {k: np.asarray(getattr(base, k), float).tolist()
+                            for k in ("lengths", "radii", "palm_axes", "attachments")}}  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    panels = []
+    for i, position in enumerate(cal.positions):
+        pose = H.KinematicPose(*(np.asarray(a[i]) for a in (cal.poses.wrist,
+                               cal.poses.palm_rotation, cal.poses.angles)))  # fmt: skip
+        parts = H.forward(pose, cal.shape)
+        centre, rotation = np.asarray(parts.centre), np.asarray(parts.rotation)
+        kp = np.asarray(H.keypoints(H.PartPoses(centre, rotation), cal.shape))
+        panels.append(viz.frame_overlay(rec[position], centre, rotation, cal.shape,
+                                        rec.intrinsics, kp, label=f"frame {position}",
+                                        legend=False))  # fmt: skip
+    png = out.with_suffix(".png")
+    viz.save_png(png, viz.overlay_strip(panels, title="calibrated shape, fitted poses"))
+    r0, r1 = np.asarray(base.radii[1:]), np.asarray(cal.shape.radii[1:])
+    t0, t1 = 2 * float(base.palm_axes[2]), 2 * float(cal.shape.palm_axes[2])
+    print(f"wrote {out} and {png}: from frames {', '.join(map(str, cal.positions))}; finger "
+          f"radii x{np.mean(r1 / r0):.2f} (mean), palm thickness {t0:.1f} -> {t1:.1f} mm "
+          f"(+/- {2 * float(cal.std.palm_axes[2]):.1f}); track with --shape {out}")  # fmt: skip
     return 0
 
 
@@ -601,6 +662,13 @@ def build_parser() -> argparse.ArgumentParser:
         "or its folder): one shape for all of a subject's sessions",
     )
     tr.add_argument(
+        "--calibration",
+        choices=("off", "initial", "online"),
+        default=None,
+        help="fit the hand's shape to the depth while tracking: once after the first frames, "
+        "or again every few frames (jaxhand.calibrate; default: the configuration's)",
+    )
+    tr.add_argument(
         "--degrees",
         action="store_true",
         help="also write angles_deg.csv: the angles in degrees, columns named <angle>_deg",
@@ -615,6 +683,36 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tracking_options(tr, None)
     _add_camera_options(tr)
     tr.set_defaults(func=_cmd_track)
+
+    cal = sub.add_parser(
+        "calibrate", help="fit the subject's hand shape to a recording's depth (shape.json)"
+    )
+    cal.add_argument("recording", help=_REC_HELP)
+    cal.add_argument(
+        "--out", required=True, help="shape.json to write (a picture of the fit beside, as .png)"
+    )
+    cal.add_argument(
+        "--frames",
+        default=None,
+        metavar="K,K,...",
+        help="fit to these frame positions (default: frames chosen among the first tracked)",
+    )
+    cal.add_argument(
+        "--track",
+        type=_positive_int,
+        default=None,
+        help="without --frames, choose among the first N frames tracked (default 60)",
+    )
+    cal.add_argument(
+        "--hand", choices=("left", "right"), default=None, help="which hand (as jaxhand track)"
+    )
+    cal.add_argument(
+        "--shape", default=None, metavar="FILE", help="start from this shape (as jaxhand track)"
+    )
+    cal.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    _add_tracking_options(cal, None)
+    _add_camera_options(cal)
+    cal.set_defaults(func=_cmd_calibrate)
 
     ini = sub.add_parser(
         "init", help="detect the hand in a recording's first frame and write its init.json"

@@ -15,6 +15,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -332,6 +333,10 @@ def track_recording(
                              for k in ("lengths", "radii", "palm_axes", "attachments")},
                       handedness=tracker.shape.handedness, shape_source=shape_source)  # fmt: skip
     start = writer.done
+    calibrations = out / CALIBRATION_FILE
+    if 0 < start < n and tracker.calibrator is not None and calibrations.exists():
+        tracker.recorded_calibrations = [e for e in json.loads(calibrations.read_text())
+                                         if e["from_position"] <= start]  # fmt: skip
     if 0 < start < n:  # resume: replay the host segmentation, restart from the last pose written
         centres = np.load(out / ".parts_centre.npy", mmap_mode="r")
         rotations = np.load(out / ".parts_rotation.npy", mmap_mode="r")
@@ -347,8 +352,13 @@ def track_recording(
             move = np.float32(config.prediction) * velocity[position]  # previous one, predicted
             start_pose = H.PartPoses(np.asarray(previous.centre) + move, previous.rotation)
             row = {k: written[k][position] for k in ("fit_score", "no_data", "reinitialised")}
+            tracked = _Tracked(position, np.asarray(centres[position]),
+                               np.asarray(rotations[position]),
+                               {k: written[k][position] for k in
+                                ("no_data", "lost", "low_quality", "outlier_share")})  # fmt: skip
             tracker.replay_segmentation(rec[position], start_pose.centre[0], start_pose, row,
-                                        palm=np.asarray(centres[position, 0]))  # fmt: skip
+                                        palm=np.asarray(centres[position, 0]),
+                                        tracked=tracked)  # fmt: skip
             previous = H.PartPoses(np.asarray(centres[position]), np.asarray(rotations[position]))
         centre, rotation = writer.last_parts()
         state = HandState.from_parts(H.PartPoses(centre, rotation), tracker.shape,
@@ -359,6 +369,7 @@ def track_recording(
     host = device = 0.0
     done_now = 0
     first_device = None
+    n_calibrations = 0 if tracker.calibrator is None else tracker.calibrator.version
     try:
         for result in tracker.track(watched, state=state, start=start, stop=n):
             quality = {**result.quality,
@@ -375,6 +386,9 @@ def track_recording(
                 device += result.quality["device_ms"]
                 done_now += 1
             note = " ".join(result.flags)
+            if tracker.calibrator is not None and tracker.calibrator.version > n_calibrations:
+                n_calibrations = _write_calibrations(out, writer, tracker)
+                note = (note + " shape calibrated").strip()
             bar.update(result.position + 1, note)
     finally:
         bar.close()
@@ -392,6 +406,33 @@ def track_recording(
         )
         writer.close()
     return writer.run
+
+
+CALIBRATION_FILE = "calibration.json"
+"""Where a run keeps its shape calibrations (``jaxhand.calibrate``): a list, each with the
+position from which its shape holds (``from_position``; quality.csv's ``shape_version`` k is
+the k-th), the shape and each parameter's deviation in mm, and the frames it was fitted to."""
+
+
+class _Tracked(NamedTuple):
+    """A frame already tracked, as the resume replays it to the shape calibration."""
+
+    position: int
+    centre: np.ndarray
+    rotation: np.ndarray
+    quality: dict
+
+
+def _write_calibrations(out: Path, writer, tracker) -> int:
+    """calibration.json and run.json's ``calibrated_shape`` after a new calibration; returns
+    how many calibrations are written."""
+    events = tracker.calibrator.events
+    tmp = out / (CALIBRATION_FILE + ".tmp")
+    tmp.write_text(json.dumps(events, indent=1) + "\n")
+    tmp.replace(out / CALIBRATION_FILE)
+    writer.update_run(calibrated_shape=events[-1]["shape"],
+                      calibrated_std_mm=events[-1]["std_mm"])  # fmt: skip
+    return len(events)
 
 
 def run_health(quality_csv) -> dict:
@@ -468,9 +509,11 @@ def read_run(out) -> dict:
 
 
 def read_shape(path) -> H.HandShape:
-    """A subject's hand shape from a file: a ``run.json`` of ``jaxhand track`` (its ``shape``
-    and ``handedness``), a result folder holding one, or any JSON file with those two keys
-    (lengths, radii, palm axes and attachments in mm, as ``run.json`` writes them)."""
+    """A subject's hand shape from a file: a ``run.json`` of ``jaxhand track`` (its
+    ``calibrated_shape`` where the run calibrated one, else its ``shape``; and ``handedness``),
+    a result folder holding one, or any JSON file with ``shape`` and ``handedness`` (lengths,
+    radii, palm axes and attachments in mm, as ``run.json`` and ``jaxhand calibrate`` write
+    them)."""
     path = Path(path).expanduser()
     if path.is_dir():
         data = read_run(path)
@@ -483,6 +526,8 @@ def read_shape(path) -> H.HandShape:
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not JSON ({e.msg}, line {e.lineno})") from None
     keys = ("lengths", "radii", "palm_axes", "attachments")
+    if isinstance(data, dict) and isinstance(data.get("calibrated_shape"), dict):
+        data = {**data, "shape": data["calibrated_shape"]}  # the run's calibration, if any
     s = data.get("shape") if isinstance(data, dict) else None
     if not isinstance(s, dict) or any(k not in s for k in keys):
         raise ValueError(f"{path}: holds no hand shape (a 'shape' with {', '.join(keys)})")
@@ -659,6 +704,9 @@ def _read_quality(path: Path) -> dict:
         "fit_score": np.array([float(r.get("fit_score") or "nan") for r in rows]),
         "reinitialised": np.array([(r.get("reinitialised") or "0") != "0" for r in rows], bool),
         "lost": np.array([(r.get("lost") or "0") not in ("", "0") for r in rows], bool),
+        "low_quality": np.array(
+            [(r.get("low_quality") or "0") not in ("", "0") for r in rows], bool
+        ),  # fmt: skip
     }
 
 

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhand import confidence, evaluate, fit
+from jaxhand import calibrate, confidence, evaluate, fit
 from jaxhand import hand as H
 from jaxhand.camera import Intrinsics, backproject
 from jaxhand.detect.detector import off_silhouette
@@ -84,6 +84,7 @@ QUALITY_COLUMNS = (
     "fit_score",
     "lost",
     "reinitialised",
+    "shape_version",
 )
 
 
@@ -184,6 +185,9 @@ class Tracker:
         self.rest_twist: float | None = None
         self.start: dict | None = None  # the init.json (given or detected) tracking began from
         self.monitor = LossMonitor(self.config.recovery)
+        self.calibrator: calibrate.Calibrator | None = None  # set up when tracking starts
+        self.recorded_calibrations: list[dict] = []  # a resumed run's, replayed in order
+        self.last_observation = None  # the HandObservation of the last frame tracked
 
     # ------------------------------------------------------------------ initialisation
 
@@ -257,6 +261,7 @@ class Tracker:
         self.start = init
         state = self.state_from_keypoints(init["keypoints_mm"])
         self._new_segmenter(recording.intrinsics, init["keypoints_mm"])
+        self._new_calibrator()
         if train_skin and recording.has_color and self.config.skin_training_frames > 0:
             n = min(self.config.skin_training_frames, len(recording))
             self.segmenter.train_skin(recording[i] for i in range(n))
@@ -274,25 +279,64 @@ class Tracker:
             seed=self.config.seed,
         )
 
+    def _new_calibrator(self) -> None:
+        """The shape calibration's memory (``jaxhand.calibrate``), about the shape in force."""
+        cal = self.config.calibration
+        measured = self.start is None or "detected" not in self.start  # keypoints or a state
+        self.calibrator = None if cal.mode == "off" else calibrate.Calibrator(cal, self.shape,
+                                                                              measured)  # fmt: skip
+
+    def _calibrate(self, state: HandState, result, obs, replaying: bool = False) -> HandState:
+        """Offer the frame just tracked to the shape calibration and, when one is due, fit the
+        shape (replaying a resumed run: take the one it recorded); the state's angles are
+        re-read with the new shape."""
+        cal = self.calibrator
+        q = result.quality
+        usable = not (q["no_data"] or q["lost"] or q["low_quality"]) and (
+            q["outlier_share"] <= cal.config.max_outlier)  # fmt: skip
+        frame = None
+        if usable:
+            parts = H.PartPoses(result.centre, result.rotation)
+            frame = calibrate.frame_data(obs, parts, self.shape, self.intrinsics,
+                                         result.position, cal.config.n_points)  # fmt: skip
+        cal.offer(frame)
+        if not cal.due():
+            return state
+        if replaying:
+            if self.recorded_calibrations:
+                event = self.recorded_calibrations.pop(0)
+                cal.remember({k: v for k, v in event.items() if k != "from_position"})
+                self.shape = calibrate.shape_from_event(event, self.shape.side)
+            return state
+        self.shape = cal.run(self.shape, self.limits, self.intrinsics,
+                             self.config.step.refine).shape  # fmt: skip
+        return HandState.from_parts(state.parts, self.shape, velocity=state.velocity)
+
     def _segment(self, frame, hand_point):
         self.segmenter.rng = np.random.default_rng([self.config.seed, int(frame.index)])
         return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float))
 
     def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None,
-                            quality: dict | None = None, palm=None):  # fmt: skip
+                            quality: dict | None = None, palm=None, tracked=None):  # fmt: skip
         """Run only the host segmentation of an already tracked frame, to bring the segmenter's
         memory (table plane, arm) and the ball's to where an uninterrupted run has them (used by
         resume); ``previous`` the part poses the frame's step started from (the previous pose
         moved by the prediction: the ball's memory needs them); ``quality`` the frame's
         quality.csv row (``fit_score``, ``no_data``, ``reinitialised``) and ``palm`` its tracked
-        palm centre (3,) mm, for the loss monitor's memory."""
+        palm centre (3,) mm, for the loss monitor's memory; ``tracked`` (a ``FrameResult``-like
+        object with the frame's position, part poses and quality) rebuilds the shape
+        calibration's memory and applies the calibrations the run recorded
+        (:attr:`recorded_calibrations`)."""
         seg = self._segment(frame, hand_point)
+        obs = seg.observation
         if previous is not None:
-            self._held_ball(seg, previous)
+            obs = self._held_ball(seg, previous)
         if quality is not None:
             q = quality
             self.monitor.replay(frame.depth_mm, float(q["fit_score"]), bool(q["no_data"]),
                                 bool(q["reinitialised"]), palm)  # fmt: skip
+        if tracked is not None and self.calibrator is not None:
+            self._calibrate(None, tracked, obs, replaying=True)
 
     def _held_ball(self, seg, previous: H.PartPoses):
         """The segmentation's observation with the ball the hand holds (``BallMemory``)."""
@@ -345,12 +389,16 @@ class Tracker:
         flags = result.flags + tuple(
             name for name, on in (("lost", lost), ("reinitialised", reinitialised)) if on
         )
-        quality = {**result.quality, "lost": int(lost), "reinitialised": int(reinitialised)}
+        version = 0 if self.calibrator is None else self.calibrator.version
+        quality = {**result.quality, "lost": int(lost), "reinitialised": int(reinitialised),
+                   "shape_version": version}  # fmt: skip
         conf = confidence.keypoint_confidence(result.support, lost=lost,
                                               no_data=bool(quality["no_data"]),
                                               low_quality=bool(quality["low_quality"]))  # fmt: skip
-        return new_state, dataclasses.replace(result, quality=quality, flags=flags,
-                                              confidence=conf)  # fmt: skip
+        result = dataclasses.replace(result, quality=quality, flags=flags, confidence=conf)
+        if self.calibrator is not None:
+            new_state = self._calibrate(new_state, result, self.last_observation)
+        return new_state, result
 
     def _redetect(self, frame):
         """The detector on ``frame`` with the subject's shape and the recent frames' motion
@@ -368,6 +416,7 @@ class Tracker:
         prev = state.predicted(self.config.prediction)
         seg = self._segment(frame, prev.centre[0])
         obs = self._held_ball(seg, prev)  # the held ball rides with the pose the step starts from
+        self.last_observation = obs
         t1 = time.perf_counter()
         # 2. device: the discrete search, then the continuous refinement (``jaxhand.step``)
         dev = device_step(prev, state.angles, obs, self.shape, self.limits,
@@ -402,6 +451,7 @@ class Tracker:
             "fit_score": (1.0 if not np.isfinite(outlier) else outlier) + off,
             "lost": 0,
             "reinitialised": 0,
+            "shape_version": 0,
         }
         flags = tuple(
             name for name, on in (("no_data", no_data), ("collision_corrected",
@@ -458,6 +508,8 @@ class Tracker:
             state = self.prepare(recording)
         elif self.segmenter is None or self.intrinsics != recording.intrinsics:
             self._new_segmenter(recording.intrinsics)
+            if self.calibrator is None:
+                self._new_calibrator()
             self.segmenter.last_hand_point = np.asarray(state.parts.centre[0], float)
         stop = len(recording) if stop is None else min(stop, len(recording))
         for position in range(start, stop):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxhand.calibrate import CalibrationConfig
 from jaxhand.detect.detector import DetectConfig
 from jaxhand.hypotheses import HypothesisConfig
 from jaxhand.recovery import RecoveryConfig
@@ -41,7 +42,8 @@ class TrackerConfig:
     (``jaxhand.detect``), its cue to the moving hand taken from the first
     ``detect_motion_frames`` frames (10 of them, evenly spaced); ``recovery``: loss detection
     and re-initialisation by that detector while tracking (``jaxhand.recovery``; the thesis had
-    none).
+    none). ``calibration``: the hand's shape fitted to the depth data while tracking
+    (``jaxhand.calibrate``; a ``CalibrationConfig``, or its mode "off", "initial", "online").
     """
 
     step: StepConfig = StepConfig()
@@ -54,8 +56,11 @@ class TrackerConfig:
     detect: DetectConfig = DetectConfig()
     detect_motion_frames: int = 30
     recovery: RecoveryConfig = RecoveryConfig()
+    calibration: CalibrationConfig = CalibrationConfig()
 
     def __post_init__(self) -> None:
+        if isinstance(self.calibration, str):  # the mode alone: the rest at its defaults
+            object.__setattr__(self, "calibration", CalibrationConfig(mode=self.calibration))
         if not 0.0 <= self.prediction <= 1.0:
             raise ValueError(f"prediction must be in [0, 1], got {self.prediction}")
 
@@ -64,7 +69,11 @@ class TrackerConfig:
         """The thesis's configuration: max-sum alone (``StepConfig.thesis()``), no motion model;
         ``kwargs`` set other fields (a given ``step`` loses its refinement)."""
         step = dataclasses.replace(kwargs.pop("step", StepConfig()), refinement=False)
-        defaults = {"prediction": 0.0, "recovery": RecoveryConfig(enabled=False)}
+        defaults = {
+            "prediction": 0.0,
+            "recovery": RecoveryConfig(enabled=False),
+            "calibration": CalibrationConfig(mode="off"),
+        }
         return cls(step=step, **{**defaults, **kwargs})
 
     @classmethod

@@ -20,8 +20,8 @@ os.environ["JAXHAND_CACHE_DIR"] = "off"
 
 SHARED = {"test_cli_errors": "detector", "test_detect": "detector", "test_recovery": "detector"}
 """Files that share a compilation: their group."""
-FIRST = ("test_refine", "detector", "test_tracker", "test_study", "test_camera_presets",
-         "test_notebook", "test_evidence")  # fmt: skip
+FIRST = ("test_refine", "detector", "test_tracker", "test_calibrate", "test_study",
+         "test_camera_presets", "test_notebook", "test_evidence")  # fmt: skip
 """The groups that take longest (compiling), in the order they are queued."""
 
 

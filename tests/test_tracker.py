@@ -258,3 +258,33 @@ def test_the_held_ball_is_remembered_across_a_resume(reach, tmp_path, monkeypatc
     _interrupted_run(reach, tmp_path / "b", config, monkeypatch, stop)
     track_recording(reach, tmp_path / "b", config=config, resume=True, progress=False)
     assert result_files(a) == result_files(tmp_path / "b")
+
+
+def test_online_calibration_is_written_and_survives_a_resume(recording, tmp_path, monkeypatch):
+    """With online calibration the shape is fitted after the second frame and again every two
+    (``jaxhand.calibrate``): calibration.json lists each, quality.csv's ``shape_version`` says
+    which shape each frame was tracked with, run.json keeps the last for ``--shape``; a run
+    interrupted between two calibrations resumes to the same files."""
+    import json
+
+    from jaxhand.calibrate import CalibrationConfig
+    from jaxhand.run import read_shape
+
+    cal = CalibrationConfig(mode="online", after=2, every=2, frames=2, pool=3)
+    config = dataclasses.replace(CONFIG, calibration=cal)
+    a = tmp_path / "a"
+    track_recording(recording, a, config=config, progress=False)
+    events = json.loads((a / "calibration.json").read_text())
+    assert [e["from_position"] for e in events] == [2, 4, 6]
+    assert all(len(e["frames"]) == 2 and e["cost"] <= e["cost_before"] for e in events)
+    rows = (a / "quality.csv").read_text().splitlines()
+    col = rows[0].split(",").index("shape_version")
+    assert [int(r.split(",")[col]) for r in rows[1:]] == [0, 0, 1, 1, 2, 2]
+    run = json.loads((a / "run.json").read_text())
+    assert run["calibrated_shape"] == events[-1]["shape"]
+    assert run["shape"] != run["calibrated_shape"]  # the start's shape stays beside it
+    np.testing.assert_allclose(read_shape(a).radii, events[-1]["shape"]["radii"], rtol=1e-6)
+    _interrupted_run(recording, tmp_path / "b", config, monkeypatch, 3)
+    track_recording(recording, tmp_path / "b", config=config, resume=True, progress=False)
+    assert result_files(a) == result_files(tmp_path / "b")
+    assert json.loads((tmp_path / "b" / "calibration.json").read_text()) == events

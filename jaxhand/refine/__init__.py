@@ -19,6 +19,7 @@ docs/refine_history.md."""
 
 from jaxhand.refine.config import (
     ContactTerm,
+    ContourTerm,
     CouplingTerm,
     DataConfig,
     DepthTerm,
@@ -34,7 +35,7 @@ from jaxhand.refine.config import (
 from jaxhand.refine.contact import opposed
 from jaxhand.refine.context import Prior
 from jaxhand.refine.data import Data, occluded_share, sample_data, visible_share
-from jaxhand.refine.geometry import axis_samples, model_depth, part_distance
+from jaxhand.refine.geometry import axis_samples, contour_samples, model_depth, part_distance
 from jaxhand.refine.objective import residuals
 from jaxhand.refine.parameters import DIGIT_FREE, open_angles, params_from, pose_of
 from jaxhand.refine.solve import RefineOutput, refine
@@ -42,6 +43,7 @@ from jaxhand.refine.solve import RefineOutput, refine
 __all__ = [
     "DIGIT_FREE",
     "ContactTerm",
+    "ContourTerm",
     "CouplingTerm",
     "Data",
     "DataConfig",
@@ -57,6 +59,7 @@ __all__ = [
     "TemporalTerm",
     "ThumbTwistTerm",
     "axis_samples",
+    "contour_samples",
     "model_depth",
     "occluded_share",
     "open_angles",

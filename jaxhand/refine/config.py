@@ -13,6 +13,7 @@ from jaxhand.settings import replace_nested
 
 __all__ = [
     "ContactTerm",
+    "ContourTerm",
     "CouplingTerm",
     "DataConfig",
     "DepthTerm",
@@ -87,6 +88,16 @@ class SilhouetteTerm:
 
     def __post_init__(self) -> None:
         _positive("SilhouetteTerm", sigma_mm=self.sigma_mm)
+
+
+@dataclasses.dataclass(frozen=True)
+class ContourTerm:
+    """The model's occluding contour on the hand's silhouette (``data_terms.contour``)."""
+
+    sigma_mm: float = 4.0
+
+    def __post_init__(self) -> None:
+        _positive("ContourTerm", sigma_mm=self.sigma_mm)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,6 +215,7 @@ class RefineConfig:
     points: PointsTerm = PointsTerm()
     depth: DepthTerm = DepthTerm()
     silhouette: SilhouetteTerm = SilhouetteTerm()
+    contour: ContourTerm | None = None
     limits: LimitsTerm = LimitsTerm()
     temporal: TemporalTerm = TemporalTerm()
     coupling: CouplingTerm | None = CouplingTerm()

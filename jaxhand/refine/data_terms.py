@@ -9,7 +9,9 @@
 * ``silhouette`` — points along every part's axis, projected, lie on the hand's silhouette
   (px to the nearest hand pixel, bilinear, in mm at their depth). A part the hand hides still
   projects onto the hand; a point behind something the scene shows in front of it (a ball,
-  the other hand) is not charged; outside the crop nothing is known and the term is 0."""
+  the other hand) is not charged; outside the crop nothing is known and the term is 0;
+* ``contour`` — likewise the model's occluding contour (off in tracking; the shape
+  calibration's: ``jaxhand.calibrate``), so that a part cannot grow wider than the hand."""
 
 from __future__ import annotations
 
@@ -17,10 +19,10 @@ import jax.numpy as jnp
 
 from jaxhand.refine.context import Context, Model
 from jaxhand.refine.data import bilinear
-from jaxhand.refine.geometry import axis_samples, model_depth, part_distance
+from jaxhand.refine.geometry import axis_samples, contour_samples, model_depth, part_distance
 from jaxhand.refine.robust import rho
 
-__all__ = ["depth", "points", "silhouette"]
+__all__ = ["contour", "depth", "points", "silhouette"]
 
 
 def points(model: Model, ctx: Context, cfg):
@@ -42,13 +44,31 @@ def depth(model: Model, ctx: Context, cfg):
 
 def silhouette(model: Model, ctx: Context, cfg):
     """(54,) the axis points' distance to the hand's silhouette, ``SilhouetteTerm.sigma_mm``."""
+    return _off_silhouette(axis_samples(model.parts, ctx.shape), ctx, cfg,
+                           cfg.silhouette.sigma_mm)  # fmt: skip
+
+
+def contour(model: Model, ctx: Context, cfg):
+    """(96,) the model's occluding contour's distance to the hand's silhouette,
+    ``ContourTerm.sigma_mm``: a part wider than the hand's image costs (the silhouette term's
+    axis points cannot see a radius)."""
+    return _off_silhouette(contour_samples(model.parts, ctx.shape), ctx, cfg,
+                           cfg.contour.sigma_mm, edge_px=0.5)  # fmt: skip
+
+
+def _off_silhouette(s, ctx: Context, cfg, sigma_mm: float, edge_px: float = 0.0):
+    """Model points ``s`` (N, 3) projected: their distance to the hand's silhouette in mm at
+    their depth, over ``sigma_mm``, bounded; 0 outside the crop and behind what the scene
+    shows in front of them. The distance map runs between pixel centres, so a point on the
+    silhouette's edge reads half a pixel: ``edge_px`` is taken off for points meant to lie
+    on the edge."""
     data, intr = ctx.data, ctx.intr
-    s = axis_samples(model.parts, ctx.shape)
     z = jnp.maximum(s[:, 2], 100.0)
     u = intr.fx * s[:, 0] / z + intr.cx
     v = intr.fy * s[:, 1] / z + intr.cy
     r, col = v - data.origin[1], u - data.origin[0]
     px, in_crop = bilinear(data.silhouette, r, col)
+    px = jnp.maximum(px - edge_px, 0.0)
     any_data = jnp.any(data.weight > 0)
     seen = in_crop & any_data
     margin = cfg.data.occluder_margin_mm
@@ -58,4 +78,4 @@ def silhouette(model: Model, ctx: Context, cfg):
         ci = jnp.clip(jnp.round(col), 0, S - 1).astype(jnp.int32)
         front = data.scene[ri, ci]
         seen = seen & ~((front > 0) & (front < s[:, 2] - margin))
-    return jnp.where(seen, rho(px * z / intr.fx / cfg.silhouette.sigma_mm, cfg.data.robust), 0.0)
+    return jnp.where(seen, rho(px * z / intr.fx / sigma_mm, cfg.data.robust), 0.0)

@@ -10,7 +10,7 @@ import numpy as np
 from jaxhand import hand as H
 from jaxhand import render as R
 
-__all__ = ["axis_samples", "model_depth", "part_distance"]
+__all__ = ["axis_samples", "contour_samples", "model_depth", "part_distance"]
 
 TINY = 1e-6
 AXIS_SAMPLES = (-0.35, 0.0, 0.35)  # along each finger part's axis, fractions of its length
@@ -77,3 +77,39 @@ def axis_samples(parts: H.PartPoses, shape: H.HandShape):
     scale = jnp.array([shape.lengths[0], shape.palm_axes[1], 0.0])
     palm = H.palm_point((parts.centre[0], parts.rotation[0]), jnp.asarray(PALM_SAMPLES) * scale)
     return jnp.concatenate([fingers.reshape(-1, 3), palm])
+
+
+def _unit(v):
+    return v / norm(v[..., 0], v[..., 1], v[..., 2])[..., None]
+
+
+def contour_samples(parts: H.PartPoses, shape: H.HandShape):
+    """(15·3·2 + 3·2, 3) points on the model's occluding contour as the camera (at the origin)
+    sees it: at three places along each finger part's axis, the two points of its rim farthest
+    sideways in the image (the radius across the axis and the view ray; on a fingertip's cap,
+    the cap's narrower radius there); at three slices along
+    the palm, the two sideways extremes of the ellipsoid's cross-section there. Where these lie
+    outside the hand's silhouette the model is wider than the hand."""
+    s = jnp.asarray(AXIS_SAMPLES)
+    axis = parts.axis[1:, None]
+    L, rho = shape.lengths[1:, None], shape.radii[1:, None]
+    x = s[None, :] * L  # (15, 3) along each axis, from the part's centre
+    on_axis = parts.centre[1:, None] + axis * x[..., None]
+    # a distal part's rim narrows over its fingertip's cap (``_tip_sdf``)
+    cap = jnp.maximum(L / 2 - rho, -L / 2)
+    tip = jnp.sqrt(jnp.clip(rho * rho - (x - cap) ** 2, 1e-6))
+    distal = (jnp.arange(15) % 3 == 2)[:, None]
+    r = jnp.where(distal & (x > cap), tip, rho)
+    across = _unit(jnp.cross(axis, _unit(on_axis))) * r[..., None]
+    fingers = jnp.concatenate([on_axis + across, on_axis - across]).reshape(-1, 3)
+    R, a = parts.rotation[0], shape.palm_axes
+    x = s * shape.lengths[0]
+    shrink = jnp.sqrt(jnp.clip(1.0 - (x / a[0]) ** 2, 1e-3, 1.0))
+    b, c = a[1] * shrink, a[2] * shrink  # the cross-section's semi-axes at x
+    mid = parts.centre[0] + x[:, None] * R[:, 0]
+    n = _unit(jnp.cross(R[:, 0], _unit(mid)))  # sideways in the image, across the palm's axis
+    ny, nz = n @ R[:, 1], n @ R[:, 2]
+    k = norm(b * ny, c * nz)
+    side = ((b * b * ny / k)[:, None] * R[:, 1]) + ((c * c * nz / k)[:, None] * R[:, 2])
+    palm = jnp.concatenate([mid + side, mid - side])
+    return jnp.concatenate([fingers, palm])
