@@ -341,3 +341,28 @@ def test_a_subjects_shape_carries_to_another_session(rec, full, tmp_path, capsys
             str(tmp_path / "bad.json"), *FAST]  # fmt: skip
     assert main(args) == 2
     one_line_error(capsys, "bad.json", "no hand shape")
+
+
+def test_calibrate_writes_a_shape_that_track_reuses(rec, tmp_path, capsys):
+    shape_file = tmp_path / "s01" / "shape.json"
+    args = ["calibrate", str(rec), "--out", str(shape_file), "--frames", "0,2", *FAST]
+    assert main(args) == 0
+    said = capsys.readouterr().out
+    assert "from frames 0, 2" in said and f"--shape {shape_file}" in said
+    doc = json.loads(shape_file.read_text())
+    assert doc["frames"] == [0, 2] and doc["cost"] <= doc["cost_before"]
+    assert set(doc["std_mm"]) == set(doc["shape"]) == set(doc["start_shape"])
+    assert shape_file.with_suffix(".png").stat().st_size > 0
+    out = tmp_path / "session"
+    args = ["track", str(rec), "--out", str(out), "--frames", "1", "--shape", str(shape_file),
+            *FAST]  # fmt: skip
+    assert main(args) == 0
+    run = json.loads((out / "run.json").read_text())
+    np.testing.assert_allclose(run["shape"]["radii"], doc["shape"]["radii"], rtol=1e-6)
+    capsys.readouterr()
+    args = ["calibrate", str(rec), "--out", str(tmp_path / "x.json"), "--frames", "0,7", *FAST]
+    assert main(args) == 2
+    one_line_error(capsys, "0 … 2")
+    args = ["calibrate", str(rec), "--out", str(tmp_path / "x.json"), "--frames", "a", *FAST]
+    assert main(args) == 2
+    one_line_error(capsys, "--frames")
