@@ -196,3 +196,28 @@ def test_tracker_config_takes_the_mode_alone():
     assert TrackerConfig.thesis().calibration.mode == "off"
     with pytest.raises(ValueError):
         TrackerConfig(calibration="always")
+
+
+def test_contour_samples_lie_on_the_model_where_the_view_grazes_it():
+    """Each finger sample lies on its own part's surface, where the surface's normal is at a
+    right angle to the camera ray (the rim the camera sees, to within the perspective's
+    ρ²/distance); each palm sample on the palm."""
+    from jaxhand.refine.geometry import contour_samples, part_distance
+
+    parts = H.forward(_pose(2, spread=0.3), SHAPE)
+    pts = np.asarray(contour_samples(parts, SHAPE))
+    assert pts.shape == (15 * 3 * 2 + 3 * 2, 3)
+    d = np.asarray(part_distance(jnp.asarray(pts), parts, SHAPE))  # (N, 16)
+    own = np.concatenate([np.tile(np.repeat(np.arange(1, 16), 3), 2), np.zeros(6, int)])
+    np.testing.assert_allclose(d[np.arange(len(pts)), own], 0.0, atol=0.05)
+    centre, axis = np.asarray(parts.centre), np.asarray(parts.axis)
+    fingers = pts[:90].reshape(2, 15, 3, 3)
+    for side in fingers:
+        for k in range(15):
+            for q in side[k]:
+                radial = (q - centre[k + 1]) - ((q - centre[k + 1]) @ axis[k + 1]) * axis[k + 1]
+                # at a right angle to the ray to the axis point: within ρ²/distance of the
+                # exact perspective rim (0.1 mm at a metre)
+                ray = q / np.linalg.norm(q)
+                rho = np.linalg.norm(radial)
+                assert abs(radial @ ray) <= 1.05 * rho * rho / np.linalg.norm(q) + 1e-4
