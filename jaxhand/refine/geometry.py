@@ -87,10 +87,10 @@ def contour_samples(parts: H.PartPoses, shape: H.HandShape):
     """(15·3·2 + 3·2, 3) points on the model's occluding contour as the camera (at the origin)
     sees it: at three places along each finger part's axis, the two points of its rim farthest
     sideways in the image (the radius across the axis and the ray to the axis point, within
-    ρ²/distance of the exact perspective rim; on a fingertip's cap,
-    the cap's narrower radius there); at three slices along
-    the palm, the two sideways extremes of the ellipsoid's cross-section there. Where these lie
-    outside the hand's silhouette the model is wider than the hand."""
+    ρ²/distance of the exact perspective rim; on a fingertip's cap, the cap's narrower radius
+    there); at three slices along the palm, the two sideways extremes of the ellipsoid's
+    cross-section there. Where these lie outside the hand's silhouette the model is wider than
+    the hand."""
     s = jnp.asarray(AXIS_SAMPLES)
     axis = parts.axis[1:, None]
     L, rho = shape.lengths[1:, None], shape.radii[1:, None]
