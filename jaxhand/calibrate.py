@@ -66,31 +66,40 @@ MODES = ("off", "initial", "online")
 @dataclasses.dataclass(frozen=True)
 class ShapePrior:
     """Standard deviations of the shape about its base: ``length`` of the lengths' log factors
-    (0.01 ≈ ±1 %); ``radius`` of one log factor common to all finger radii and
-    ``radius_part`` of each part's own about it (a subject's fingers are thicker or thinner
-    together; a part's radius alone is poorly seen at a metre, and would follow the noise);
-    ``palm`` of the palm semi-axes' log factors (along, across, thick),
-    ``attach_mm`` of the finger attachments' offsets. The defaults hold a base whose lengths
-    were measured (fitted to a start's 21 keypoints): the keypoints fix the bones, so the depth
-    fits what they do not see, the radii and the palm's width and thickness. The depth alone
-    cannot place the wrist (the forearm continues the palm, and a hand mask keeps some of it),
-    so it would lengthen the palm. :data:`UNMEASURED` is the prior of a base nobody measured
-    (a detected start's lengths are the library's)."""
+    (0.12 ≈ ±12 %) and ``attach_mm`` of the finger attachments' offsets, both None to hold
+    them at the base's; ``radius`` of one log factor common to all finger radii (0.10: the
+    spread of finger breadth at a given hand length) and ``radius_part`` of each part's own
+    about it (a subject's fingers are thicker or thinner together; a part's radius alone is
+    poorly seen at a metre, and would follow the noise); ``palm`` of the palm semi-axes' log
+    factors (along, across, thick). The defaults are for a base whose lengths were measured
+    (fitted to a start's 21 keypoints): the keypoints fix the bones, so the depth fits only
+    what they do not see, the radii and the palm's width and thickness. The depth cannot place
+    the wrist (the forearm continues the palm, and a hand mask keeps some of it), and with
+    thousands of residuals against one prior term it would lengthen the palm through any
+    width. :data:`UNMEASURED` is the prior of a base nobody measured (a detected start's
+    lengths are the library's)."""
 
-    length: float = 0.01
-    radius: float = 0.20
+    length: float | None = None
+    radius: float = 0.10
     radius_part: float = 0.05
     palm: tuple[float, float, float] = (0.04, 0.10, 0.20)
-    attach_mm: float = 1.0
+    attach_mm: float | None = None
 
     def __post_init__(self) -> None:
-        if not (self.length > 0 and self.radius > 0 and self.radius_part > 0
-                and self.attach_mm > 0 and len(self.palm) == 3
+        held = (self.length is None) == (self.attach_mm is None)
+        if not (held and (self.length is None or (self.length > 0 and self.attach_mm > 0))
+                and self.radius > 0 and self.radius_part > 0 and len(self.palm) == 3
                 and all(p > 0 for p in self.palm)):  # fmt: skip
-            raise ValueError(f"ShapePrior widths must be positive, got {self}")
+            raise ValueError(f"ShapePrior widths must be positive (lengths and attachments "
+                             f"both None: held), got {self}")  # fmt: skip
+
+    @property
+    def holds_lengths(self) -> bool:
+        """Whether the lengths and attachments are held at the base's (not fitted)."""
+        return self.length is None
 
 
-UNMEASURED = ShapePrior(length=0.12, radius=0.20, radius_part=0.05, palm=(0.12, 0.12, 0.20),
+UNMEASURED = ShapePrior(length=0.12, radius=0.10, radius_part=0.05, palm=(0.12, 0.12, 0.20),
                         attach_mm=6.0)  # fmt: skip
 """The prior about a base shape whose lengths nobody measured (proportions of Buchholz et al.
 1992 at one scale: their spread across adults is about ±10 %)."""
@@ -206,12 +215,15 @@ def theta_of(shape: H.HandShape, base: H.HandShape) -> dict:
 
 def prior_sigma(prior: ShapePrior) -> dict:
     """The prior standard deviations of the solve's variables (:func:`_split` of θ: the radii
-    as a common ``rad_scale`` and each part's ``log_rad`` about it)."""
-    return {"log_len": jnp.full(H.N_PARTS, prior.length),
+    as a common ``rad_scale`` and each part's ``log_rad`` about it); held lengths and
+    attachments get a width a ten-thousandth of the unmeasured one (they do not move)."""
+    held = prior.holds_lengths
+    return {"log_len": jnp.full(H.N_PARTS, 1e-4 * UNMEASURED.length if held else prior.length),
             "rad_scale": jnp.asarray(prior.radius, jnp.float32),
             "log_rad": jnp.full(H.N_PARTS - 1, prior.radius_part),
             "log_palm": jnp.asarray(prior.palm, jnp.float32),
-            "attach": jnp.full((5, 3), prior.attach_mm)}  # fmt: skip
+            "attach": jnp.full((5, 3), 1e-4 * UNMEASURED.attach_mm if held
+                               else prior.attach_mm)}  # fmt: skip
 
 
 def _split(theta: dict) -> dict:

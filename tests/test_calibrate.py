@@ -30,6 +30,9 @@ TRUE_THETA = {
     "attach": jnp.zeros((5, 3)).at[0].set(jnp.array([3.0, -2.0, 2.0])),
 }
 TRUE = C.shape_of(TRUE_THETA, SHAPE)  # thicker fingers, a longer and thinner hand
+# the same with the base's lengths and attachments, as the default prior assumes (measured)
+MEASURED = C.shape_of({**TRUE_THETA, "log_len": jnp.zeros(16), "attach": jnp.zeros((5, 3))},
+                      SHAPE)  # fmt: skip
 WIDE = C.ShapePrior(length=1.0, radius=1.0, radius_part=1.0, palm=(1.0, 1.0, 1.0),
                     attach_mm=50.0)  # fmt: skip
 CFG = C.CalibrationConfig(frames=4, steps=30, n_points=512)
@@ -83,7 +86,7 @@ def test_a_part_no_frame_shows_follows_the_hands_common_factor():
     """The radii share one log factor (a hand's fingers are thicker together) and each part
     has its own small deviation about it: a finger no frame shows keeps its deviation's prior
     (0), so it takes the factor the seen fingers give."""
-    cal = C.calibrate(_frames(hide=LITTLE), SHAPE, LIMITS, INTR, config=CFG)
+    cal = C.calibrate(_frames(MEASURED, hide=LITTLE), SHAPE, LIMITS, INTR, config=CFG)
     rad, std = np.asarray(cal.theta["log_rad"]), np.asarray(cal.theta_std["log_rad"])
     little = np.array(LITTLE) - 1  # log_rad has no palm entry
     index = np.array([4, 5, 6]) - 1
@@ -100,10 +103,9 @@ def test_without_data_every_parameter_keeps_its_prior():
     frames = [dataclasses.replace(f, data=dataclasses.replace(f.data, weight=0 * f.data.weight))
               for f in _frames()]  # fmt: skip
     cal = C.calibrate(frames, SHAPE, LIMITS, INTR, config=CFG)
-    prior = CFG.prior
-    sigma = {"log_len": np.full(16, prior.length), "log_palm": np.asarray(prior.palm),
-             "log_rad": np.full(15, np.hypot(prior.radius, prior.radius_part)),
-             "attach": np.full((5, 3), prior.attach_mm)}  # fmt: skip
+    ps = {k: np.asarray(v) for k, v in C.prior_sigma(CFG.prior).items()}
+    sigma = {**ps, "log_rad": np.hypot(ps["rad_scale"], ps["log_rad"])}
+    assert np.all(ps["log_len"] < 1e-4) and np.all(ps["attach"] < 1e-3)  # measured: held
     for k in ("log_len", "log_rad", "log_palm", "attach"):
         np.testing.assert_allclose(cal.theta[k], 0.0, atol=1e-3 * float(np.max(sigma[k])))
         np.testing.assert_allclose(cal.theta_std[k], sigma[k], rtol=0.05)
