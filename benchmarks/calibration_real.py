@@ -51,10 +51,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-SPACING_MM = 2.0
-"""Spacing of the sphere-mesh surface's samples."""
-INSIDE_MARGIN_MM = 0.5
-"""A sample this far inside the sphere-mesh's solid lies on a hidden piece and is dropped."""
+from calibration import INSIDE_MARGIN_MM, SPACING_MM  # noqa: E402 (as the synthetic suites')
+
 VISIBLE_TOL_MM = 3.0
 """A sample is visible when the observed depth at its pixel is this near its depth."""
 FAR_MM = 20.0
