@@ -438,6 +438,11 @@ class Calibrator:
             d = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.diag(np.full(len(x), np.inf))
             del self.frames[int(np.argmin(d.min(axis=1)))]
 
+    @property
+    def wants_frames(self) -> bool:
+        """Whether a later calibration can use the next frame (not once "initial" is done)."""
+        return self.config.mode == "online" or self.version == 0
+
     def due(self) -> bool:
         """Whether a calibration is due now (``CalibrationConfig.due``) and has frames."""
         return bool(self.frames) and self.config.due(self.tracked)

@@ -295,7 +295,7 @@ class Tracker:
         usable = not (q["no_data"] or q["lost"] or q["low_quality"]) and (
             q["outlier_share"] <= cal.config.max_outlier)  # fmt: skip
         frame = None
-        if usable:
+        if usable and cal.wants_frames:
             parts = H.PartPoses(result.centre, result.rotation)
             frame = calibrate.frame_data(obs, parts, self.shape, self.intrinsics,
                                          result.position, cal.config.n_points)  # fmt: skip
