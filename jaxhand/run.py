@@ -96,9 +96,10 @@ def _versions() -> dict:
 RESULT_FILES = ("angles.csv", "keypoints.csv", "keypoints.npy", "arm.csv", "quality.csv",
                 "ball.csv", "parts.npz", "run.json", "evaluation.json", ".parts_centre.npy",
                 ".parts_rotation.npy", ".frames.npy", "render", "angles_deg.csv", "filtered",
-                "export")  # fmt: skip
+                "export", "calibration.json")  # fmt: skip
 """What a result folder holds (``jaxhand.results``, ``render/``, ``evaluation.json``, the
-degrees, filtered and exported copies of ``jaxhand.filtering`` and ``jaxhand.export``): what
+degrees, filtered and exported copies of ``jaxhand.filtering`` and ``jaxhand.export``, the shape
+calibrations of ``jaxhand.calibrate``): what
 ``overwrite`` removes, and all that an existing folder may hold to be taken for a result."""
 
 LOST_RUN = 5
