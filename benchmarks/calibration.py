@@ -262,13 +262,13 @@ def score_recording(world, rec: Path, out: Path, k: int) -> dict:
     """One recording's row: its factors and the start and calibrated shapes' figures."""
     import suites
 
-    from jaxhand.calibrate import shape_from_event
+    from jaxhand.hand import HandShape
     from jaxhand.run import shape_from_run
 
     run = read_json(out / "run.json")
     events = read_json(out / "calibration.json")
     start = shape_from_run(run)
-    calibrated = shape_from_event(events[-1], start.side)
+    calibrated = HandShape.from_dict(events[-1]["shape"], side=start.side)
     keypoints = np.load(rec / "groundtruth" / "keypoints.npy").astype(float)
     truth = truth_bone_lengths(keypoints)
     positions = frame_positions(len(keypoints), k)
@@ -383,10 +383,9 @@ def make_calibration(rec: Path, out: Path, track: int, hypotheses: str | None) -
         cfg = TrackerConfig.with_hypotheses(*(int(x) for x in hypotheses.split(",")))
     t0 = time.perf_counter()
     cal, base, _ = calibrate_recording(rec, track=track, config=cfg, progress=False)
-    arrays = {k: np.asarray(getattr(base, k), float).tolist()
-              for k in ("lengths", "radii", "palm_axes", "attachments")}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    (out / "run.json").write_text(json.dumps({"shape": arrays, "handedness": base.handedness,
+    (out / "run.json").write_text(json.dumps({"shape": base.to_dict(),
+                                              "handedness": base.handedness,
                                               "finished": True}) + "\n")  # fmt: skip
     (out / "calibration.json").write_text(
         json.dumps([{**cal.to_dict(), "from_position": track}]) + "\n")  # fmt: skip

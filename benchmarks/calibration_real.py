@@ -156,8 +156,7 @@ def track_frame(tracker, item: dict) -> tuple:
 
 
 def arrays(shape) -> dict:
-    return {k: np.asarray(getattr(shape, k), float).round(3).tolist()
-            for k in ("lengths", "radii", "palm_axes", "attachments")}  # fmt: skip
+    return {k: np.round(v, 3).tolist() for k, v in shape.to_dict().items()}
 
 
 def shape_summary(base, cal) -> dict:

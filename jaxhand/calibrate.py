@@ -140,6 +140,14 @@ class CalibrationConfig:
         if not 0.0 <= self.max_outlier <= 1.0:
             raise ValueError("CalibrationConfig.max_outlier is a share: between 0 and 1")
 
+    def usable(self, quality: dict) -> bool:
+        """Whether a tracked frame (its quality.csv row) is good enough to calibrate from: it
+        had data, was neither lost nor of low quality, and explains all but ``max_outlier`` of
+        its hand pixels."""
+        q = quality
+        bad = q["no_data"] or q["lost"] or q["low_quality"]
+        return bool(not bad and q["outlier_share"] <= self.max_outlier)
+
     def due(self, tracked: int) -> bool:
         """Whether to calibrate once ``tracked`` frames have been tracked."""
         if self.mode == "off" or tracked < self.after:
@@ -178,12 +186,7 @@ class Calibration(eqx.Module):
 
     def to_dict(self) -> dict:
         """JSON-ready: the shape and its deviations (mm), the frames, the costs."""
-
-        def arrays(s):
-            return {k: np.asarray(getattr(s, k), float).tolist()
-                    for k in ("lengths", "radii", "palm_axes", "attachments")}  # fmt: skip
-
-        return {"shape": arrays(self.shape), "std_mm": arrays(self.std),
+        return {"shape": self.shape.to_dict(), "std_mm": self.std.to_dict(),
                 "handedness": self.shape.handedness, "frames": list(self.positions),
                 "cost_before": float(self.cost_before), "cost": float(self.cost)}  # fmt: skip
 
@@ -258,21 +261,22 @@ def objective_config(refine: RefineConfig) -> RefineConfig:
 
 
 @functools.partial(jax.jit, static_argnames=("intr", "n_points", "seed"))
-def _frame_data(obs, intr: Intrinsics, n_points: int, seed: int) -> Data:
-    return sample_data(obs, intr, n_points, seed)
+def _frame_data(obs, parts, shape, intr: Intrinsics, n_points: int, seed: int):
+    """The frame's data, its kinematic pose and :func:`choose_frames`' features, compiled once
+    (this runs on every usable frame while tracking)."""
+    pose, _ = H.inverse(parts, shape)
+    features = jnp.concatenate([H.free_angles(pose.angles), rot.log_so3(pose.palm_rotation)])
+    return sample_data(obs, intr, n_points, seed), pose, features
 
 
 def frame_data(obs, parts: H.PartPoses, shape: H.HandShape, intr: Intrinsics, position: int,
                n_points: int = 384, seed: int = 0) -> CalibrationFrame:  # fmt: skip
     """A :class:`CalibrationFrame` from a tracked frame: its ``HandObservation`` ``obs`` and
     the part poses tracked there (``shape`` the shape they were tracked with)."""
-    data = jax.device_get(_frame_data(obs, intr, int(n_points), int(seed)))
-    pose, _ = H.inverse(H.PartPoses(jnp.asarray(parts.centre), jnp.asarray(parts.rotation)),
-                        shape)  # fmt: skip
-    pose = jax.device_get(pose)
-    turn = rot.log_so3(jnp.asarray(pose.palm_rotation))
-    features = np.concatenate([np.asarray(H.free_angles(pose.angles)), np.asarray(turn)])
-    return CalibrationFrame(data, pose, features.astype(np.float64), int(position))
+    parts = H.PartPoses(jnp.asarray(parts.centre), jnp.asarray(parts.rotation))
+    data, pose, features = jax.device_get(_frame_data(obs, parts, shape, intr, int(n_points),
+                                                      int(seed)))  # fmt: skip
+    return CalibrationFrame(data, pose, np.asarray(features, np.float64), int(position))
 
 
 def choose_frames(frames: list[CalibrationFrame], k: int) -> list[CalibrationFrame]:
@@ -471,14 +475,6 @@ class Calibrator:
         self.events.append(event)
 
 
-def shape_from_event(event: dict, side) -> H.HandShape:
-    """The shape a calibration event (:meth:`Calibrator.remember`) holds."""
-    s = event["shape"]
-    return H.HandShape(*(jnp.asarray(s[k], jnp.float32)
-                         for k in ("lengths", "radii", "palm_axes", "attachments")),
-                       side=side)  # fmt: skip
-
-
 # ----------------------------------------------------------------------------- a recording
 
 
@@ -522,10 +518,7 @@ def calibrate_recording(recording, *, frames=None, track: int | None = None, con
     bar = Progress(n, enabled=progress, label="tracking to calibrate")
     for p in range(n):
         state, result = tracker.step(state, rec[p], position=p)
-        q = result.quality
-        usable = not (q["no_data"] or q["lost"] or q["low_quality"]) and (
-            q["outlier_share"] <= cal_cfg.max_outlier)  # fmt: skip
-        if (p in positions) if positions is not None else usable:
+        if (p in positions) if positions is not None else cal_cfg.usable(result.quality):
             pool.append(frame_data(tracker.last_observation,
                                    H.PartPoses(result.centre, result.rotation), tracker.shape,
                                    rec.intrinsics, p, cal_cfg.n_points))  # fmt: skip

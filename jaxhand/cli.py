@@ -356,9 +356,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                                            config=_tracker_config(args), shape=shape,
                                            hand=args.hand, progress=not args.quiet)  # fmt: skip
     doc = cal.to_dict()
-    doc |= {"recording": str(Path(rec.path).resolve()),
-            "start_shape": {k: np.asarray(getattr(base, k), float).tolist()
-                            for k in ("lengths", "radii", "palm_axes", "attachments")}}  # fmt: skip
+    doc |= {"recording": str(Path(rec.path).resolve()), "start_shape": base.to_dict()}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")
     panels = []

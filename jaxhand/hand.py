@@ -121,6 +121,8 @@ class HandShape(eqx.Module):
     attachments: jax.Array
     side: jax.Array
 
+    FIELDS = ("lengths", "radii", "palm_axes", "attachments")  # the sizes, in mm
+
     def __init__(self, lengths, radii, palm_axes, attachments, handedness="right", side=None):
         self.side = jnp.asarray(_side(handedness) if side is None else side, jnp.float32)
         self.lengths = lengths
@@ -177,6 +179,17 @@ class HandShape(eqx.Module):
     def handedness(self) -> str:
         """The hand, "right" or "left", read from ``side`` (on the host: not inside ``jit``)."""
         return "right" if float(self.side) > 0 else "left"
+
+    def to_dict(self) -> dict:
+        """The four size arrays as lists of floats, mm (``FIELDS``; as run.json and
+        calibration.json store a shape; ``side`` is the file's ``handedness``)."""
+        return {k: np.asarray(getattr(self, k), float).tolist() for k in self.FIELDS}
+
+    @classmethod
+    def from_dict(cls, sizes: Mapping, handedness: str = "right", side=None) -> HandShape:
+        """The shape :meth:`to_dict` wrote (``side``, when given, instead of ``handedness``)."""
+        arrays = (jnp.asarray(sizes[k], jnp.float32) for k in cls.FIELDS)
+        return cls(*arrays, handedness=handedness, side=side)
 
     def scaled(self, factor) -> HandShape:
         """The same proportions, every size multiplied by ``factor``."""

@@ -330,9 +330,8 @@ def track_recording(
     _remove(out, stale)  # only now: a run refused above leaves the earlier result as it was
     writer = ResultWriter(out, n, quality_columns=QUALITY_FILE_COLUMNS, run=run_info,
                           resume=resume, extend=True)  # fmt: skip
-    writer.update_run(shape={k: np.asarray(getattr(tracker.shape, k)).tolist()
-                             for k in ("lengths", "radii", "palm_axes", "attachments")},
-                      handedness=tracker.shape.handedness, shape_source=shape_source)  # fmt: skip
+    writer.update_run(shape=tracker.shape.to_dict(), handedness=tracker.shape.handedness,
+                      shape_source=shape_source)  # fmt: skip
     start = writer.done
     calibrations = out / CALIBRATION_FILE
     if 0 < start < n and tracker.calibrator is not None and calibrations.exists():
@@ -526,7 +525,7 @@ def read_shape(path) -> H.HandShape:
                              "its folder)") from None  # fmt: skip
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not JSON ({e.msg}, line {e.lineno})") from None
-    keys = ("lengths", "radii", "palm_axes", "attachments")
+    keys = H.HandShape.FIELDS
     if isinstance(data, dict) and isinstance(data.get("calibrated_shape"), dict):
         data = {**data, "shape": data["calibrated_shape"]}  # the run's calibration, if any
     s = data.get("shape") if isinstance(data, dict) else None
@@ -546,16 +545,7 @@ def read_shape(path) -> H.HandShape:
 
 def shape_from_run(run: dict) -> H.HandShape:
     """The hand shape a run tracked with (``run.json``'s ``shape``)."""
-    import jax.numpy as jnp
-
-    s = run["shape"]
-    return H.HandShape(
-        lengths=jnp.asarray(s["lengths"], jnp.float32),
-        radii=jnp.asarray(s["radii"], jnp.float32),
-        palm_axes=jnp.asarray(s["palm_axes"], jnp.float32),
-        attachments=jnp.asarray(s["attachments"], jnp.float32),
-        handedness=run.get("handedness", "right"),
-    )
+    return H.HandShape.from_dict(run["shape"], run.get("handedness", "right"))
 
 
 def render_results(
@@ -694,20 +684,20 @@ def render_results(
 
 
 def _read_quality(path: Path) -> dict:
+    """The columns of a quality.csv the resume replays (a flag missing from an older file: 0)."""
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
+
+    def flag(key):
+        return np.array([(r.get(key) or "0") != "0" for r in rows], bool)
+
     return {
         "frame": np.array([int(r["frame"]) for r in rows]),
         "outlier_share": np.array(
             [float(r["outlier_share"]) if r["outlier_share"] else np.nan for r in rows]
         ),
-        "no_data": np.array([r["no_data"] not in ("", "0") for r in rows], bool),
         "fit_score": np.array([float(r.get("fit_score") or "nan") for r in rows]),
-        "reinitialised": np.array([(r.get("reinitialised") or "0") != "0" for r in rows], bool),
-        "lost": np.array([(r.get("lost") or "0") not in ("", "0") for r in rows], bool),
-        "low_quality": np.array(
-            [(r.get("low_quality") or "0") not in ("", "0") for r in rows], bool
-        ),  # fmt: skip
+        **{key: flag(key) for key in ("no_data", "reinitialised", "lost", "low_quality")},
     }
 
 

@@ -291,11 +291,8 @@ class Tracker:
         shape (replaying a resumed run: take the one it recorded); the state's angles are
         re-read with the new shape."""
         cal = self.calibrator
-        q = result.quality
-        usable = not (q["no_data"] or q["lost"] or q["low_quality"]) and (
-            q["outlier_share"] <= cal.config.max_outlier)  # fmt: skip
         frame = None
-        if usable and cal.wants_frames:
+        if cal.wants_frames and cal.config.usable(result.quality):
             parts = H.PartPoses(result.centre, result.rotation)
             frame = calibrate.frame_data(obs, parts, self.shape, self.intrinsics,
                                          result.position, cal.config.n_points)  # fmt: skip
@@ -305,8 +302,8 @@ class Tracker:
         if replaying:
             if self.recorded_calibrations:
                 event = self.recorded_calibrations.pop(0)
-                cal.remember({k: v for k, v in event.items() if k != "from_position"})
-                self.shape = calibrate.shape_from_event(event, self.shape.side)
+                cal.remember(event)  # its from_position is where the replay is now
+                self.shape = H.HandShape.from_dict(event["shape"], side=self.shape.side)
             return state
         self.shape = cal.run(self.shape, self.limits, self.intrinsics,
                              self.config.step.refine).shape  # fmt: skip

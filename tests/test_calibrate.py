@@ -5,16 +5,13 @@ the choice of frames and when a calibration is due."""
 from __future__ import annotations
 
 import dataclasses
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from gradients import assert_gradient_matches, f64, run_in_x64
 from test_refine import INTR, LIMITS, SHAPE, _image_rays, _pose
 
 from jaxhand import calibrate as C
@@ -113,12 +110,9 @@ def test_without_data_every_parameter_keeps_its_prior():
 
 def _gradient_check_x64() -> None:
     """jax's gradient of the calibration objective (shape and poses) against central
-    differences in float64 (run in its own process, as test_refine's)."""
+    differences in float64 (``gradients``; run in its own process)."""
     frames = _frames()[:2]
     cfg = C.objective_config(RF.RefineConfig())
-    f64 = lambda t: jax.tree.map(  # noqa: E731
-        lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t
-    )
     datas = f64(jax.tree.map(lambda *x: jnp.stack(x), *[f.data for f in frames]))
     poses = f64(jax.tree.map(lambda *x: jnp.stack([jnp.asarray(a) for a in x]),
                              *[f.pose for f in frames]))  # fmt: skip
@@ -135,22 +129,11 @@ def _gradient_check_x64() -> None:
         r = C._residuals(unravel(v), args, INTR, cfg)
         return jnp.sum(r * r)
 
-    g = np.asarray(jax.jit(jax.grad(f))(flat))
-    assert g.dtype == np.float64 and np.all(np.isfinite(g))
-    rng = np.random.default_rng(0)
-    h = 1e-5
-    for _ in range(5):
-        v = rng.normal(size=flat.shape)
-        v /= np.linalg.norm(v)
-        fd = (float(f(flat + h * v)) - float(f(flat - h * v))) / (2 * h)
-        np.testing.assert_allclose(g @ v, fd, rtol=1e-4, atol=1e-3)
+    assert_gradient_matches(f, flat)
 
 
 def test_gradient_matches_finite_differences():
-    code = "import test_calibrate; test_calibrate._gradient_check_x64()"
-    env = dict(os.environ, JAX_ENABLE_X64="1", PYTHONPATH=str(Path(__file__).parent))
-    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_in_x64("test_calibrate", "_gradient_check_x64")
 
 
 def _frame(position, features):

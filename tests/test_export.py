@@ -47,8 +47,7 @@ def result(tmp_path_factory):
             recording="/data/trial01", format="folder", fps=30.0,
             intrinsics=KINECT_V1.to_dict(), camera=KINECT_V1.to_dict(),
             camera_source="camera.json", handedness="right",
-            shape={k: np.asarray(getattr(shape, k)).tolist()
-                   for k in ("lengths", "radii", "palm_axes", "attachments")},
+            shape=shape.to_dict(),
             versions={"jaxhand": "0.1.0"},
         )  # fmt: skip
         for i in range(N):

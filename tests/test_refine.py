@@ -3,10 +3,6 @@ distance of evaluate.py, its gradient against finite differences, finiteness whe
 or the model is missing, and recovery of a perturbed pose."""
 
 import dataclasses
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import cv2
 import jax
@@ -14,6 +10,7 @@ import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from gradients import assert_gradient_matches, f64, run_in_x64
 
 from jaxhand import evaluate, render
 from jaxhand import hand as H
@@ -120,16 +117,12 @@ def test_model_depth_hits_lie_on_the_model_surface():
 
 
 def _gradient_check_x64() -> None:
-    """jax's gradient of the objective against central differences (h = 1e-5) along random
-    directions, in float64. Run in its own process with JAX_ENABLE_X64=1: switching x64 on
-    inside the test process leaks cached index constants into later jitted code (jax 0.10)."""
+    """jax's gradient of the objective against central differences along random directions,
+    in float64 (``gradients``; run in its own process)."""
     pose = _pose(3)
     obs, _ = _observe(pose)
     start = _pose(3, wrist=(36.0, -14.0, 1155.0))
     start = dataclasses.replace(start, angles=start.angles + 0.1 * H.FREE_DOF)
-    f64 = lambda t: jax.tree.map(  # noqa: E731
-        lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t
-    )
     data = f64(RF.sample_data(obs, INTR, CFG.data.n_points))
     prior = f64(RF.Prior.of(pose))
     base = jnp.asarray(start.palm_rotation, jnp.float64)
@@ -141,22 +134,11 @@ def _gradient_check_x64() -> None:
         r = RF.residuals(unravel(flat), base, data, prior, shape, limits, INTR, CFG)
         return jnp.sum(r * r)
 
-    g = np.asarray(jax.jit(jax.grad(f))(flat_p))
-    assert g.dtype == np.float64 and np.all(np.isfinite(g))
-    rng = np.random.default_rng(0)
-    h = 1e-5
-    for _ in range(5):
-        v = rng.normal(size=flat_p.shape)
-        v /= np.linalg.norm(v)
-        fd = (float(f(flat_p + h * v)) - float(f(flat_p - h * v))) / (2 * h)
-        np.testing.assert_allclose(g @ v, fd, rtol=1e-4, atol=1e-3)
+    assert_gradient_matches(f, flat_p)
 
 
 def test_gradient_matches_finite_differences():
-    code = "import test_refine; test_refine._gradient_check_x64()"
-    env = dict(os.environ, JAX_ENABLE_X64="1", PYTHONPATH=str(Path(__file__).parent))
-    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_in_x64("test_refine", "_gradient_check_x64")
 
 
 def test_gradient_finite_without_data_and_far_from_it():

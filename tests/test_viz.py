@@ -236,8 +236,7 @@ def result(tmp_path_factory):
     out = root / "p01" / "reach"
     run = {"recording": str(rec), "camera": SMALL.to_dict(), "fps": 30.0,
            "handedness": "right",
-           "shape": {k: np.asarray(getattr(SHAPE, k)).tolist()
-                     for k in ("lengths", "radii", "palm_axes", "attachments")}}  # fmt: skip
+           "shape": SHAPE.to_dict()}  # fmt: skip
     with ResultWriter(out, N_FRAMES, quality_columns=QUALITY_FILE_COLUMNS, run=run) as w:
         for k, (centre, rotation, kp, angles) in enumerate(hands):
             quality = {c: 0 for c in QUALITY_FILE_COLUMNS} | {
