@@ -6,7 +6,14 @@ import pytest
 
 from jaxhand import rotations as rot
 from jaxhand.camera import KINECT_V1
-from jaxhand.segment.ball import BallConfig, BallMemory, find_ball, fit_sphere
+from jaxhand.segment.ball import (
+    BallConfig,
+    BallMemory,
+    find_ball,
+    fit_sphere,
+    solid_share,
+    surface_of,
+)
 
 INTR = KINECT_V1
 
@@ -67,6 +74,91 @@ def test_find_ball_beside_a_hand():
     depth_f, hand_f, obj_f = _scene(far)
     assert find_ball(depth_f, obj_f, hand_f, INTR) is None
     assert find_ball(depth, obj, np.zeros_like(hand), INTR) is None  # no hand
+
+
+def _rays():
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width].astype(np.float64)
+    return np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
+
+
+def _sphere_depth(centre, radius):
+    """(H, W) depth of a ray-cast sphere, inf where the rays miss it."""
+    rays, c = _rays(), np.asarray(centre, float)
+    a, b = (rays**2).sum(-1), rays @ c
+    disc = b**2 - a * (c @ c - radius**2)
+    return np.where(disc > 0, (b - np.sqrt(np.maximum(disc, 0.0))) / a, np.inf)
+
+
+def _x_capsule_depth(start, length, radius):
+    """(H, W) depth of a capsule along +x from ``start`` (its rounded end there; a sleeve)."""
+    rays, (x0, y0, z0) = _rays(), np.asarray(start, float)
+    # the cylinder (y - y0)² + (z - z0)² = r², t along the ray (z = t)
+    a = rays[..., 1] ** 2 + 1.0
+    b = rays[..., 1] * y0 + z0
+    disc = b**2 - a * (y0**2 + z0**2 - radius**2)
+    t = np.where(disc > 0, (b - np.sqrt(np.maximum(disc, 0.0))) / a, np.inf)
+    x = t * rays[..., 0]
+    t = np.where((x >= x0) & (x <= x0 + length), t, np.inf)
+    return np.minimum(t, _sphere_depth(start, radius))
+
+
+def _hand_scene():
+    """A flat hand-sized patch at 1180 mm: (depth, hand mask, its centroid's x in mm)."""
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
+    hand = (np.abs(u - 300) < 30) & (np.abs(v - 240) < 40)
+    depth = np.where(hand, 1180.0, 0.0)
+    return depth, hand, (299.5 - INTR.cx) / INTR.fx * 1180.0
+
+
+def _with_object(depth, hand, obj_depth):
+    obj = np.isfinite(obj_depth) & ~hand
+    out = np.where(obj, obj_depth, depth).astype(np.float32)
+    return out, obj
+
+
+def test_solid_share_tells_a_patch_from_an_edge_band():
+    disc = np.hypot(*np.mgrid[-20:21, -20:21]) < 10
+    band = np.zeros((41, 41), bool)
+    band[5:35, 10:12] = True
+    assert solid_share(disc) > 0.6 and solid_share(band) == 0.0 and solid_share(band & ~band) == 0
+
+
+def test_surface_of_follows_depth_and_stops_at_a_step():
+    depth = np.full((20, 30), 1000.0, np.float32)
+    depth[:, 20:] = 1100.0  # a step of 100 mm at column 20
+    cand = np.ones((20, 30), bool)
+    seed = np.zeros_like(cand)
+    seed[5:8, 2:5] = True
+    grown = surface_of(seed, cand, depth, 15.0)
+    assert grown[:, :20].all() and not grown[:, 20:].any()
+    cand[:, 10] = False  # a column that is not a candidate cuts the surface too
+    assert surface_of(seed, cand, depth, 15.0)[:, :10].all()
+    assert not surface_of(seed, cand, depth, 15.0)[:, 11:].any()
+
+
+def test_a_ball_half_past_the_search_is_still_a_ball():
+    depth, hand, x_hand = _hand_scene()
+    centre = np.array([x_hand + 118.0, 0.0, 1200.0])  # its far side beyond near_mm (120)
+    d, obj = _with_object(depth, hand, _sphere_depth(centre, 22.0))
+    ball = find_ball(d, obj, hand, INTR)
+    assert ball is not None and np.linalg.norm(ball[:3] - centre) < 2.0
+
+
+def test_a_sleeve_end_and_a_sphere_round_the_hand_are_not_balls():
+    """The rounded end of a sleeve fits a sphere where the search cuts it, but its surface goes
+    on as a cylinder; a sphere that would hold the hand's own points is no object."""
+    depth, hand, x_hand = _hand_scene()
+    sleeve = _x_capsule_depth([x_hand + 95.0, 0.0, 1200.0], 300.0, 22.0)
+    d, obj = _with_object(depth, hand, sleeve)
+    loose = BallConfig(max_off=1.0)  # the same search without the surface test finds it
+    assert find_ball(d, obj, hand, INTR, loose) is not None
+    assert find_ball(d, obj, hand, INTR) is None
+    # a 50 mm sphere centred just beside the hand, the hand's points pushed into it
+    centre = np.array([x_hand + 75.0, 0.0, 1200.0])
+    d, obj = _with_object(depth, hand, _sphere_depth(centre, 50.0))
+    d = np.where(hand, 1200.0, d).astype(np.float32)
+    assert find_ball(d, obj, hand, INTR, BallConfig(max_inside=1.0)) is not None
+    assert find_ball(d, obj, hand, INTR) is None
 
 
 def _pose(t, w):

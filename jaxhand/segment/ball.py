@@ -10,7 +10,12 @@ contact term, ``jaxhand.refine``). What it was measured to do: ``docs/segment_ru
 * :func:`find_ball` — in one frame: the non-skin pixels that are neither the table plane nor
   the hand, within ``near_mm`` of the hand's centroid; their largest connected component; a
   sphere fitted to it (:func:`fit_sphere`), kept when it is a plausible small ball (enough
-  pixels, a radius in range, a small residual, its centre behind the surface seen).
+  pixels, a radius in range, a small residual, its centre behind the surface seen) and when it
+  is an object at all: a patch with an inside, not a band of a sensor's edge pixels round the
+  hand (``min_solid``); a surface that lies on the sphere as far as it goes in depth, past the
+  search's cut, not the cut-off end of a sleeve or an arm that goes on beyond it (``max_off``);
+  and a solid the hand's own points do not
+  lie inside (``max_inside``).
 * :class:`BallMemory` — across frames: a ball seen is where the data put it; a ball not seen
   stays where it was, unless the hand holds it — at least ``grasp_tips`` fingertips of the
   hand's pose within ``grasp_mm`` of its surface — and then it moves with the palm (its
@@ -31,7 +36,14 @@ import numpy as np
 from jaxhand.camera import Intrinsics, backproject
 from jaxhand.hand import TIP_KEYPOINTS
 
-__all__ = ["BallConfig", "BallMemory", "find_ball", "fit_sphere"]
+__all__ = [
+    "BallConfig",
+    "BallMemory",
+    "find_ball",
+    "fit_sphere",
+    "solid_share",
+    "surface_of",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +55,12 @@ class BallConfig:
     min_radius_mm: float = 8.0
     max_radius_mm: float = 60.0
     max_rms_mm: float = 3.0
+    min_solid: float = 0.3  # share of its pixels a 3×3 erosion keeps (an edge band keeps none)
+    continue_mm: float = 15.0  # a neighbour this close in depth continues the surface
+    off_mm: float = 9.0  # a point of that surface this far from the sphere is not the ball's
+    max_off: float = 0.2  # a surface with more of those is a larger object's (sleeve, arm)
+    inside_mm: float = 10.0  # a hand point this deep inside the sphere is inside it
+    max_inside: float = 0.05  # the share of hand points a ball may hold inside (noise)
     grasp_mm: float = 15.0  # a fingertip this close to the ball's surface touches it
     grasp_tips: int = 2  # the hand holds the ball when this many fingertips touch it
 
@@ -99,23 +117,72 @@ def find_ball(
     near = np.linalg.norm(pts - hand_centre, axis=1) < config.near_mm
     if int(near.sum()) < config.min_pixels:
         return None
+    beyond = cand.copy()
+    beyond[rr[near], cc[near]] = False
     cand[:] = False
     cand[rr[near], cc[near]] = True
     n, lab = cv2.connectedComponents(cand.view(np.uint8), connectivity=8)
     sizes = np.bincount(lab.ravel(), minlength=n)
+    hand_pts = None
     for k in np.argsort(sizes[1:])[::-1][:2] + 1:  # the two largest components
         if sizes[k] < config.min_pixels:
             break
-        kr, kc = np.nonzero(lab == k)
+        mask = lab == k
+        kr, kc = np.nonzero(mask)
         comp = backproject(kc + c, kr + a, depth[kr + a, kc + c], intrinsics)
         centre, radius, rms = fit_sphere(comp)
-        if (
+        if not (
             config.min_radius_mm <= radius <= config.max_radius_mm
             and rms <= config.max_rms_mm
             and centre[2] > float(np.median(comp[:, 2]))  # behind the surface the camera sees
         ):
-            return np.array([*centre, radius], np.float32)
+            continue
+        if solid_share(mask) < config.min_solid:
+            continue
+        # the whole surface this patch belongs to, past the search's cut: a ball's lies on it
+        grown = surface_of(mask, mask | beyond, depth[win], config.continue_mm)
+        gr, gc = np.nonzero(grown)
+        surf = backproject(gc + c, gr + a, depth[gr + a, gc + c], intrinsics)
+        off = np.abs(np.linalg.norm(surf - centre, axis=1) - radius) > config.off_mm
+        if float(np.mean(off)) > config.max_off:
+            continue
+        if hand_pts is None:
+            hand_pts = backproject(cols, rows, depth[rows, cols], intrinsics)
+        inside = np.linalg.norm(hand_pts - centre, axis=1) < radius - config.inside_mm
+        if float(np.mean(inside)) > config.max_inside:
+            continue
+        return np.array([*centre, radius], np.float32)
     return None
+
+
+def solid_share(mask: np.ndarray) -> float:
+    """The share of ``mask``'s pixels that a 3×3 erosion keeps: near 1 for a disc many pixels
+    across, 0 for a band one or two pixels wide (the edge pixels a depth sensor smears round a
+    nearer surface)."""
+    n = int(mask.sum())
+    if n == 0:
+        return 0.0
+    kept = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), borderValue=0)
+    return float(kept.sum()) / n
+
+
+def surface_of(mask: np.ndarray, candidates: np.ndarray, depth: np.ndarray,
+               step_mm: float) -> np.ndarray:  # fmt: skip
+    """The surface ``mask`` belongs to: the ``candidates`` pixels reached from it through
+    8-neighbours within ``step_mm`` of each other in depth (a flood fill on the depth image)."""
+    grown = np.zeros(mask.shape, bool)
+    block = np.pad(~(candidates | mask), 1, constant_values=True).astype(np.uint8)
+    img = np.where(candidates | mask, depth, 0.0).astype(np.float32)
+    flags = 8 | cv2.FLOODFILL_MASK_ONLY | (2 << 8)
+    for _ in range(8):  # a component split by a depth step seeds again from its other piece
+        left = mask & ~grown
+        if not left.any():
+            break
+        r, c = np.argwhere(left)[0]
+        fill = block.copy()
+        cv2.floodFill(img, fill, (int(c), int(r)), 0, step_mm, step_mm, flags)
+        grown |= fill[1:-1, 1:-1] == 2
+    return grown | mask
 
 
 @dataclasses.dataclass
