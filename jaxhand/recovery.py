@@ -9,8 +9,9 @@
         ─► the detector on the frame (``jaxhand.detect``,
         the subject's shape, the motion of the last frames as the cue to the moving hand)
         ─► of its detections the one of lowest score + (distance of its palm from the last
-        well-fitting palm) / ``near_mm`` (a hand does not jump across the scene while lost;
-        the other hand, the forearm or the head may fit a hand model as well as the hand)
+        well-fitting palm, at first the start's) / ``near_mm`` (a hand does not jump across
+        the scene while lost; the other hand, the forearm or the head may fit a hand model as
+        well as the hand)
         ─► accepted only when its score is itself good (below ``poor_score``) and that cost
         lower than the tracked pose's score by ``margin``; the tracker then steps the frame
         again from it
@@ -70,6 +71,12 @@ class LossMonitor:
         self.interval = self.config.retry_every
         self.last_good_palm: np.ndarray | None = None
         self.depths: collections.deque = collections.deque(maxlen=self.config.motion_frames)
+
+    def start(self, palm) -> None:
+        """Tracking starts with the palm at ``palm`` (3,) mm (the given ``init.json``, or the
+        detected start): the last palm known good until a frame fits well, so that a loss on
+        the first frames is looked for near the start, not anywhere in the scene."""
+        self.last_good_palm = np.asarray(palm, float)
 
     def observe(self, depth_mm) -> None:
         """Remember a frame's depth (H, W) mm for the motion cue."""

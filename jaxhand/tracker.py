@@ -261,6 +261,7 @@ class Tracker:
         self.start = init
         state = self.state_from_keypoints(init["keypoints_mm"])
         self._new_segmenter(recording.intrinsics, init["keypoints_mm"])
+        self.monitor.start(np.asarray(state.parts.centre[0]))
         self._new_calibrator()
         if train_skin and recording.has_color and self.config.skin_training_frames > 0:
             n = min(self.config.skin_training_frames, len(recording))
@@ -508,6 +509,7 @@ class Tracker:
             if self.calibrator is None:
                 self._new_calibrator()
             self.segmenter.last_hand_point = np.asarray(state.parts.centre[0], float)
+            self.monitor.start(np.asarray(state.parts.centre[0]))
         stop = len(recording) if stop is None else min(stop, len(recording))
         for position in range(start, stop):
             state, result = self.step(state, recording[position], position=position)

@@ -60,6 +60,9 @@ def test_of_the_detections_the_one_near_the_last_good_palm_is_tried():
     m.update(0.1, palm=(0.0, 0.0, 800.0))
     assert m.choose([far, near]) is near and m.cost(far) == pytest.approx(0.1 + 400.0 / 500.0)
     assert m.choose([]) is None
+    started = LossMonitor(RecoveryConfig(near_mm=500.0))
+    started.start((0.0, 0.0, 800.0))  # before any frame, the start's palm is the one known
+    assert started.choose([far, near]) is near
 
 
 def test_the_replay_of_a_run_leaves_the_monitor_as_the_run_did():
@@ -98,7 +101,8 @@ def _run(rec, recover: bool):
     start = tracker.prepare(rec)
     for k in range(len(rec)):  # the recent frames a running tracker would remember
         tracker.monitor.observe(rec[k].depth_mm)
-    tracker.monitor.last_good_palm = np.asarray(start.parts.centre[0])  # and where the hand was
+    # where the hand was: the start's palm, which prepare gives the monitor
+    np.testing.assert_allclose(tracker.monitor.last_good_palm, np.asarray(start.parts.centre[0]))
     far = displaced(start.parts, np.random.default_rng(0))  # 80 mm and 45° off the truth
     state = HandState.from_parts(far, tracker.shape)
     return list(tracker.track(rec, state=state, stop=2))
