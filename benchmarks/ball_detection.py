@@ -14,8 +14,8 @@ within ``RIGHT_MM`` of it and its radius within ``RIGHT_MM`` of 22 mm.
     .venv/bin/python benchmarks/ball_detection.py --suite dev --suite-out /tmp/suites
     .venv/bin/python benchmarks/ball_detection.py --motions reach,abduction
 
-Prints one line per recording (frames, frames with a ball, their radii) and the totals, and
-writes ``OUT/ball_detection_SPLIT.md``. Default OUT ``benchmarks/results/suites``.
+Prints one line per recording (frames, balls found, how many of them right, their radii) and
+the totals, and writes ``OUT/ball_detection_SPLIT.md``. Default OUT ``benchmarks/results/suites``.
 """
 
 from __future__ import annotations

@@ -99,8 +99,8 @@ RESULT_FILES = ("angles.csv", "keypoints.csv", "keypoints.npy", "arm.csv", "qual
                 "export", "calibration.json")  # fmt: skip
 """What a result folder holds (``jaxhand.results``, ``render/``, ``evaluation.json``, the
 degrees, filtered and exported copies of ``jaxhand.filtering`` and ``jaxhand.export``, the shape
-calibrations of ``jaxhand.calibrate``): what
-``overwrite`` removes, and all that an existing folder may hold to be taken for a result."""
+calibrations of ``jaxhand.calibrate``): what ``overwrite`` removes, and all that an existing
+folder may hold to be taken for a result."""
 
 LOST_RUN = 5
 """Consecutive low-quality frames from which the hand is called probably lost."""

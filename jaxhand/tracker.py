@@ -260,8 +260,7 @@ class Tracker:
             init = self.detect_start(recording)
         self.start = init
         state = self.state_from_keypoints(init["keypoints_mm"])
-        self._new_segmenter(recording.intrinsics, init["keypoints_mm"])
-        self.monitor.start(np.asarray(state.parts.centre[0]))
+        self._new_segmenter(recording.intrinsics, state.parts.centre[0], init["keypoints_mm"])
         self._new_calibrator()
         if train_skin and recording.has_color and self.config.skin_training_frames > 0:
             n = min(self.config.skin_training_frames, len(recording))
@@ -269,10 +268,13 @@ class Tracker:
             self.segmenter.set_init(init["keypoints_mm"])
         return state
 
-    def _new_segmenter(self, intrinsics: Intrinsics, init_keypoints=None) -> None:
+    def _new_segmenter(self, intrinsics: Intrinsics, palm, init_keypoints=None) -> None:
+        """A fresh host memory for a recording of camera ``intrinsics`` whose tracking starts
+        with the palm at ``palm`` (3,) mm: segmenter, ball and loss monitor."""
         self.intrinsics = intrinsics
         self.ball = BallMemory(self.config.segment.ball)
         self.monitor = LossMonitor(self.config.recovery)
+        self.monitor.start(np.asarray(palm))
         self.segmenter = Segmenter(
             intrinsics,
             config=self.config.segment,
@@ -505,11 +507,10 @@ class Tracker:
         if state is None:
             state = self.prepare(recording)
         elif self.segmenter is None or self.intrinsics != recording.intrinsics:
-            self._new_segmenter(recording.intrinsics)
+            self._new_segmenter(recording.intrinsics, state.parts.centre[0])
             if self.calibrator is None:
                 self._new_calibrator()
             self.segmenter.last_hand_point = np.asarray(state.parts.centre[0], float)
-            self.monitor.start(np.asarray(state.parts.centre[0]))
         stop = len(recording) if stop is None else min(stop, len(recording))
         for position in range(start, stop):
             state, result = self.step(state, recording[position], position=position)

@@ -38,25 +38,39 @@ def test_fit_sphere_recovers_a_sphere_from_its_visible_half():
         fit_sphere(np.zeros((3, 3)))
 
 
+def _rays():
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width].astype(np.float64)
+    return np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
+
+
+def _sphere_depth(centre, radius):
+    """(H, W) depth of a ray-cast sphere, inf where the rays miss it."""
+    rays, c = _rays(), np.asarray(centre, float)
+    a, b = (rays**2).sum(-1), rays @ c
+    disc = b**2 - a * (c @ c - radius**2)
+    return np.where(disc > 0, (b - np.sqrt(np.maximum(disc, 0.0))) / a, np.inf)
+
+
+def _hand_scene():
+    """A flat hand-sized patch at 1180 mm: (depth, hand mask, its centroid's x in mm)."""
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
+    hand = (np.abs(u - 300) < 30) & (np.abs(v - 240) < 40)
+    depth = np.where(hand, 1180.0, 0.0)
+    return depth, hand, (299.5 - INTR.cx) / INTR.fx * 1180.0
+
+
 def _scene(ball_centre, ball_radius=22.0, box=False):
     """A depth image: a flat hand-sized patch at 1180 mm and, beside it, a sphere (ray-cast)
     or the face of a box; the hand mask and the object mask (what is not skin)."""
-    H, W = INTR.height, INTR.width
-    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
-    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
-    depth = np.zeros((H, W))
-    hand = (np.abs(u - 300) < 30) & (np.abs(v - 240) < 40)
-    depth[hand] = 1180.0
+    depth, hand, _ = _hand_scene()
     if box:
+        v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
         obj = (np.abs(u - 345) < 15) & (np.abs(v - 240) < 15)
         depth[obj] = 1190.0
     else:
-        c = np.asarray(ball_centre, float)
-        b = rays @ c
-        a = (rays**2).sum(-1)
-        disc = b**2 - a * (c @ c - ball_radius**2)
-        obj = disc > 0
-        depth[obj] = ((b - np.sqrt(np.where(obj, disc, 0.0))) / a)[obj]
+        ray_cast = _sphere_depth(ball_centre, ball_radius)
+        obj = np.isfinite(ray_cast)
+        depth[obj] = ray_cast[obj]
     return depth.astype(np.float32), hand & ~obj, obj
 
 
@@ -76,19 +90,6 @@ def test_find_ball_beside_a_hand():
     assert find_ball(depth, obj, np.zeros_like(hand), INTR) is None  # no hand
 
 
-def _rays():
-    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width].astype(np.float64)
-    return np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
-
-
-def _sphere_depth(centre, radius):
-    """(H, W) depth of a ray-cast sphere, inf where the rays miss it."""
-    rays, c = _rays(), np.asarray(centre, float)
-    a, b = (rays**2).sum(-1), rays @ c
-    disc = b**2 - a * (c @ c - radius**2)
-    return np.where(disc > 0, (b - np.sqrt(np.maximum(disc, 0.0))) / a, np.inf)
-
-
 def _x_capsule_depth(start, length, radius):
     """(H, W) depth of a capsule along +x from ``start`` (its rounded end there; a sleeve)."""
     rays, (x0, y0, z0) = _rays(), np.asarray(start, float)
@@ -100,14 +101,6 @@ def _x_capsule_depth(start, length, radius):
     x = t * rays[..., 0]
     t = np.where((x >= x0) & (x <= x0 + length), t, np.inf)
     return np.minimum(t, _sphere_depth(start, radius))
-
-
-def _hand_scene():
-    """A flat hand-sized patch at 1180 mm: (depth, hand mask, its centroid's x in mm)."""
-    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
-    hand = (np.abs(u - 300) < 30) & (np.abs(v - 240) < 40)
-    depth = np.where(hand, 1180.0, 0.0)
-    return depth, hand, (299.5 - INTR.cx) / INTR.fx * 1180.0
 
 
 def _with_object(depth, hand, obj_depth):

@@ -14,8 +14,7 @@ contact term, ``jaxhand.refine``). What it was measured to do: ``docs/segment_ru
   is an object at all: a patch with an inside, not a band of a sensor's edge pixels round the
   hand (``min_solid``); a surface that lies on the sphere as far as it goes in depth, past the
   search's cut, not the cut-off end of a sleeve or an arm that goes on beyond it (``max_off``);
-  and a solid the hand's own points do not
-  lie inside (``max_inside``).
+  and a solid the hand's own points do not lie inside (``max_inside``).
 * :class:`BallMemory` — across frames: a ball seen is where the data put it; a ball not seen
   stays where it was, unless the hand holds it — at least ``grasp_tips`` fingertips of the
   hand's pose within ``grasp_mm`` of its surface — and then it moves with the palm (its
@@ -111,7 +110,8 @@ def find_ball(
     cand = np.asarray(object_mask, bool)[win] & (depth[win] > 0) & ~hand[win]
     # near the hand: within near_mm of its centroid (before the components, so that the ball
     # is not joined to what lies beyond it in the image: the body, the other arm)
-    hand_centre = backproject(cols, rows, depth[rows, cols], intrinsics).mean(axis=0)
+    hand_pts = backproject(cols, rows, depth[rows, cols], intrinsics)
+    hand_centre = hand_pts.mean(axis=0)
     rr, cc = np.nonzero(cand)
     pts = backproject(cc + c, rr + a, depth[rr + a, cc + c], intrinsics)
     near = np.linalg.norm(pts - hand_centre, axis=1) < config.near_mm
@@ -123,7 +123,6 @@ def find_ball(
     cand[rr[near], cc[near]] = True
     n, lab = cv2.connectedComponents(cand.view(np.uint8), connectivity=8)
     sizes = np.bincount(lab.ravel(), minlength=n)
-    hand_pts = None
     for k in np.argsort(sizes[1:])[::-1][:2] + 1:  # the two largest components
         if sizes[k] < config.min_pixels:
             break
@@ -140,14 +139,12 @@ def find_ball(
         if solid_share(mask) < config.min_solid:
             continue
         # the whole surface this patch belongs to, past the search's cut: a ball's lies on it
-        grown = surface_of(mask, mask | beyond, depth[win], config.continue_mm)
+        grown = surface_of(mask, beyond, depth[win], config.continue_mm)
         gr, gc = np.nonzero(grown)
         surf = backproject(gc + c, gr + a, depth[gr + a, gc + c], intrinsics)
         off = np.abs(np.linalg.norm(surf - centre, axis=1) - radius) > config.off_mm
         if float(np.mean(off)) > config.max_off:
             continue
-        if hand_pts is None:
-            hand_pts = backproject(cols, rows, depth[rows, cols], intrinsics)
         inside = np.linalg.norm(hand_pts - centre, axis=1) < radius - config.inside_mm
         if float(np.mean(inside)) > config.max_inside:
             continue
@@ -168,8 +165,9 @@ def solid_share(mask: np.ndarray) -> float:
 
 def surface_of(mask: np.ndarray, candidates: np.ndarray, depth: np.ndarray,
                step_mm: float) -> np.ndarray:  # fmt: skip
-    """The surface ``mask`` belongs to: the ``candidates`` pixels reached from it through
-    8-neighbours within ``step_mm`` of each other in depth (a flood fill on the depth image)."""
+    """The surface ``mask`` belongs to: ``mask`` and the ``candidates`` pixels reached from it
+    through 8-neighbours within ``step_mm`` of each other in depth (a flood fill on the depth
+    image)."""
     grown = np.zeros(mask.shape, bool)
     block = np.pad(~(candidates | mask), 1, constant_values=True).astype(np.uint8)
     img = np.where(candidates | mask, depth, 0.0).astype(np.float32)
