@@ -83,3 +83,35 @@ def test_previous_plane_is_kept_as_candidate():
     assert again.plane is not None and abs(again.plane.normal @ n) > 0.9999
     pts = depth_to_points(depth, KINECT_V1)
     assert np.nanmax(np.abs(again.plane.distance(pts[again.mask]))) < 10.0
+
+
+def _floor_and_table():
+    """A 0.5 × 0.4 m table top 700 mm above a floor that fills the rest of the view, seen from
+    above at 35°; the hand point 150 mm above the table's centre."""
+    R = rays(KINECT_V1)
+    t = np.deg2rad(35.0)
+    n = np.array([0.0, -np.cos(t), -np.sin(t)])  # up, towards the camera
+    top = np.array([0.0, 0.0, 1800.0])
+    a = np.array([1.0, 0.0, 0.0])
+    b = np.cross(n, a)
+    table = hit_plane(R, n, top, centre=top, axes=[a, b], half=[250.0, 200.0])
+    floor = hit_plane(R, n, top - 700.0 * n)
+    depth, lab = compose(table, floor)
+    depth[depth > 4000] = 0
+    return depth, lab, n, top
+
+
+def test_table_near_the_hand_not_the_largest_plane():
+    """The floor is the largest plane; near the hand point the table is, and it is removed."""
+    depth, lab, n, top = _floor_and_table()
+    hand = top + 150.0 * n
+    far = remove_plane(depth, KINECT_V1, rng=np.random.default_rng(0))
+    assert abs(far.plane.distance(top) - 700.0) < 5.0  # the whole image: the floor
+    fit = remove_plane(depth, KINECT_V1, rng=np.random.default_rng(0), near=(hand, 500.0))
+    assert abs(fit.plane.distance(top)) < 2.0
+    assert fit.mask[(lab == 0) & (depth > 0)].mean() > 0.99
+    assert not fit.mask[lab == 1].any()
+    # a hand point with no pixels near it falls back on the whole image
+    away = remove_plane(depth, KINECT_V1, rng=np.random.default_rng(0),
+                        near=(np.array([0.0, 0.0, 200.0]), 50.0))  # fmt: skip
+    assert abs(away.plane.distance(top) - 700.0) < 5.0

@@ -94,6 +94,9 @@ class SegmentConfig:
     plane_threshold_mm: float = 10.0
     plane_min_area_mm2: float = 5.0e4
     plane_iterations: int = 256
+    # ours: the table is looked for within this distance of the hand point (the floor or a wall
+    # may be the largest plane in view); None: the largest plane in the whole image
+    plane_near_mm: float | None = 500.0
     # step 3, skin (§2.2.1, eq. 2.1): squared Mahalanobis threshold (13.8 = 99.9 % of the model)
     skin_threshold: float = 13.8
     skin_close_px: int = 1  # ours: a closing of the skin mask against sensor-noise pinholes
@@ -144,5 +147,6 @@ class SegmentConfig:
         without a tracker: the thesis had the Kinect's hand point, §2.1); ``changes`` as
         :meth:`replace`."""
         off = cls(skin_near_hand=False, arm_cuts_palm=None, wrist_in_palm=None, arm_retry=False,
-                  table_rescue=None, calibration=None, find_ball=False)  # fmt: skip
+                  table_rescue=None, calibration=None, find_ball=False,
+                  plane_near_mm=None)  # fmt: skip
         return off.replace(**changes)

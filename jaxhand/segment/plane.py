@@ -5,7 +5,9 @@ RANSAC (Algorithm 1) draws point triples in vectorised batches, scores every can
 random subsample of the cloud, refits the best one to its inliers by SVD and then labels every
 pixel of the image. A plane is only removed when its inliers cover at least ``min_area_mm2`` of
 surface (the metric area of each pixel's footprint, from the intrinsics), so a palm facing the
-camera, a few hundred cm², is never taken for the table.
+camera, a few hundred cm², is never taken for the table. The largest plane in view may be the
+floor or a wall rather than the table; given the hand's position, the search sees only the
+pixels near it, where the table is the plane the hand works above (ours).
 """
 
 from __future__ import annotations
@@ -125,6 +127,7 @@ def remove_plane(
     rng: np.random.Generator | None = None,
     previous: Plane | None = None,
     reuse_share: float = 0.2,
+    near=None,
 ) -> PlaneFit:
     """Find the plane with the most inliers and label its pixels (§2.2.1).
 
@@ -132,7 +135,10 @@ def remove_plane(
     surface area reaches ``min_area_mm2`` (default 0.05 m², larger than any hand); otherwise
     ``plane`` is None and the mask empty. The caller zeroes the masked depth and colour.
     ``previous`` (the last frame's plane) is refit to its inliers without a RANSAC search when
-    they are still at least ``reuse_share`` of the sampled pixels.
+    they are still at least ``reuse_share`` of the sampled pixels. ``near`` (a point (3,) mm,
+    radius mm), e.g. the hand and ``SegmentConfig.plane_near_mm``: the search and that reuse
+    test sample only the pixels within the radius of the point (the area test still counts the
+    plane's inliers over the whole image); None, or too few pixels there: the whole image.
     """
     depth_mm = np.asarray(depth_mm, np.float32)
     valid = depth_mm > 0
@@ -151,14 +157,19 @@ def remove_plane(
     r, c = np.divmod(flat, W)
     z = depth_mm[r, c].astype(float)
     pts = np.stack([(c - intr.cx) * z / intr.fx, (r - intr.cy) * z / intr.fy, z], axis=-1)
+    search = pts
+    if near is not None:
+        local = _near_points(depth_mm, intr, near, sample_size, rng)
+        if len(local) >= sample_size // 10:
+            search = local
     plane = None
     if previous is not None:  # a static camera sees the same table: keep it while it holds
-        inl = np.abs(previous.distance(pts)) < threshold_mm
-        if inl.sum() >= reuse_share * len(pts) and inl.sum() >= 3:
-            plane = fit_plane(pts[inl])
+        inl = np.abs(previous.distance(search)) < threshold_mm
+        if inl.sum() >= reuse_share * len(search) and inl.sum() >= 3:
+            plane = fit_plane(search[inl])
     if plane is None:
         plane, _ = fit_plane_ransac(
-            pts,
+            search,
             threshold_mm=threshold_mm,
             iterations=iterations,
             sample_size=sample_size,
@@ -175,6 +186,28 @@ def remove_plane(
     if area < min_area_mm2:
         return PlaneFit(plane=None, mask=empty.mask, area_mm2=area, share=0.0)
     return PlaneFit(plane=plane, mask=mask, area_mm2=area, share=float(mask.sum()) / n_valid)
+
+
+def _near_points(depth_mm, intr: Intrinsics, near, n: int, rng) -> np.ndarray:
+    """About ``n`` random points (M, 3) mm of the valid pixels within ``near`` = (point (3,) mm,
+    radius mm) of the point: drawn from the image box of that sphere, kept when within it."""
+    centre, radius = np.asarray(near[0], float), float(near[1])
+    H, W = depth_mm.shape
+    if not (np.all(np.isfinite(centre)) and centre[2] > 0 and radius > 0):
+        return np.zeros((0, 3))
+    z_near = max(centre[2] - radius, 1.0)  # the sphere's box, wide enough at its nearest depth
+    half_u, half_v = radius * intr.fx / z_near, radius * intr.fy / z_near
+    u0, v0 = intr.cx + intr.fx * centre[0] / centre[2], intr.cy + intr.fy * centre[1] / centre[2]
+    c0, c1 = int(max(u0 - half_u, 0)), int(min(u0 + half_u + 1, W))
+    r0, r1 = int(max(v0 - half_v, 0)), int(min(v0 + half_v + 1, H))
+    if c1 <= c0 or r1 <= r0:
+        return np.zeros((0, 3))
+    r = rng.integers(r0, r1, size=4 * n)
+    c = rng.integers(c0, c1, size=4 * n)
+    z = depth_mm[r, c].astype(float)
+    pts = np.stack([(c - intr.cx) * z / intr.fx, (r - intr.cy) * z / intr.fy, z], axis=-1)
+    pts = pts[(z > 0) & (np.linalg.norm(pts - centre, axis=-1) < radius)]
+    return pts[:n]
 
 
 def _footprint_area(depth_mm, intr: Intrinsics, plane: Plane, rows, cols) -> float:
