@@ -205,13 +205,14 @@ def test_previous_start_wins_when_max_sum_jumped():
 
 
 def test_the_predicted_start_follows_a_fast_hand():
-    """The hand moved 40 mm since the previous frame and max-sum jumped 60 mm the other way:
-    from those two starts the robust terms give no way back (data beyond their scale); the
-    previous pose moved by the motion model (the third start) lands on the data."""
+    """The hand moved 70 mm since the previous frame and max-sum jumped 60 mm the other way:
+    from those two starts the robust terms give no way back (data beyond their scale, and
+    beyond the starts' moves along the palm); the previous pose moved by the motion model
+    (the third start) lands on the data."""
     truth = _pose(7)
     obs, parts_true = _observe(truth)
     kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
-    step = jnp.array([40.0, 0.0, 0.0])
+    step = jnp.array([70.0, 0.0, 0.0])
     wrong = dataclasses.replace(truth, wrist=truth.wrist + jnp.array([0.0, 60.0, 0.0]))
     before = H.forward(dataclasses.replace(truth, wrist=truth.wrist - step), SHAPE)
     predicted = H.PartPoses(before.centre + step, before.rotation)
@@ -272,7 +273,7 @@ def test_config_rejects_bad_values():
            dict(starts__reopen_occluded=1.5), dict(contact__visible=-0.1),
            dict(contact__sigma_mm=0.0), dict(contact__reach_mm=0.0), dict(coupling__ratio=1.5),
            dict(coupling__sigma=0.0), dict(held__sigma=0.0), dict(temporal__angle_robust=0.0),
-           dict(thumb_twist__sigma=-0.1)]  # fmt: skip
+           dict(thumb_twist__sigma=-0.1), dict(starts__shifts_mm=(20.0, 0.0))]  # fmt: skip
     for kwargs in bad:
         with pytest.raises(ValueError):
             RF.RefineConfig().replace(**kwargs)
@@ -685,3 +686,27 @@ def test_a_thumb_bent_back_closes_at_its_mcp_and_ip():
         e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
         err[distal] = (e[1:5].mean(), e[5:].max())  # the thumb's keypoints; the others'
     assert err[True][0] < 3.0 and err[False][0] > 20.0 and err[True][1] < 3.0, err
+
+
+def test_a_start_that_slid_is_moved_back_along_its_palm():
+    """``starts.shifted``: of the start moved ± each distance along each palm axis, the lowest
+    in cost is taken when lower than the start. With the data 40 mm along the hand's axis
+    (a palm's first column, here not a camera axis) that move wins; with the start already
+    best it is kept."""
+    from jaxhand.refine import starts
+
+    truth = _pose(4)
+    base = truth.palm_rotation
+    start = RF.params_from(truth, base)
+    axis = np.asarray(truth.palm_rotation)[:, 0]
+    target = np.asarray(truth.wrist) + 40.0 * axis
+
+    def cost(p):  # a stand-in objective: distance of the wrist from the data's
+        return jnp.sum((p["wrist"] - target) ** 2)
+
+    moved = starts.shifted(cost, start, base, (20.0, 40.0))
+    np.testing.assert_allclose(np.asarray(moved["wrist"]), target, atol=1e-3)
+    np.testing.assert_array_equal(np.asarray(moved["angles"]), np.asarray(start["angles"]))
+    at = dict(start, wrist=jnp.asarray(target, jnp.float32))
+    kept = starts.shifted(cost, at, base, (20.0, 40.0))
+    np.testing.assert_array_equal(np.asarray(kept["wrist"]), np.asarray(at["wrist"]))

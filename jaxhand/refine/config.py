@@ -189,7 +189,9 @@ class StartSearch:
     previous pose (``from_previous``) or the previous pose moved by the motion model
     (``from_predicted``); then each digit from the other start (``digit_starts``); then each
     digit at each flexion of ``levels`` (``reopen``; not a digit whose occluded share exceeds
-    ``reopen_occluded``) and the thumb's MCP and IP alone (``thumb_distal``)."""
+    ``reopen_occluded``) and the thumb's MCP and IP alone (``thumb_distal``). ``shifts_mm``:
+    the whole-pose start is also tried moved by ± each distance (mm) along each palm axis
+    (None, the default: not moved; ``(20.0, 40.0)`` was measured in docs/refine_history.md)."""
 
     from_previous: bool = True
     from_predicted: bool = True
@@ -198,10 +200,13 @@ class StartSearch:
     levels: tuple[float, ...] = (0.0, 0.3, 0.6, 0.9, 1.2)
     reopen_occluded: float | None = 0.5
     thumb_distal: bool = True
+    shifts_mm: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.reopen_occluded is not None:
             _share("StartSearch", "reopen_occluded", self.reopen_occluded)
+        if self.shifts_mm is not None and not all(d > 0 for d in self.shifts_mm):
+            raise ValueError(f"StartSearch.shifts_mm must be positive, got {self.shifts_mm}")
 
 
 @dataclasses.dataclass(frozen=True)

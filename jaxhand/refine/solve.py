@@ -1,6 +1,7 @@
 """One frame's refinement: the max-sum result (and the previous pose) in, a refined pose out.
 
     chosen part poses ─► inverse kinematics ─► kinematic pose ─► the search over starts
+        (whole poses, moved along the palm, each digit's angles and flexions)
         ─► Levenberg–Marquardt (optimistix, ``RefineConfig.steps`` iterations) on the objective
         ─► forward kinematics ─► refined part poses (the next frame's previous pose)
 
@@ -94,9 +95,11 @@ def refine(
         other = params_from(prev_pose, base)
         move = (predicted.centre[0], previous.centre[0]) if use_predicted else None
         start, use_prev = starts.whole_pose(cost, start, c0, other, move)
-        if search.digit_starts:  # then each digit from whichever start explains it better
-            alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
-            start, best = starts.digit_swaps(cost, start, best, alt)
+    if search.shifts_mm:  # then that start moved along its palm's axes, where it slid
+        start = starts.shifted(cost, start, base, search.shifts_mm)
+    if search.from_previous and search.digit_starts:  # each digit from the better start
+        alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
+        start, best = starts.digit_swaps(cost, start, best, alt)
     if search.reopen:
         skip = None
         margin = cfg.data.occluder_margin_mm

@@ -5,13 +5,17 @@ candidate kept only where it lowers the objective:
 
 1. the whole pose: the max-sum result, the previous frame's refined pose, and the previous pose
    moved by the motion model (``from_previous``, ``from_predicted``);
+   then, with ``StartSearch.shifts_mm`` (off by default), that start moved as a whole along
+   the palm's axes (``shifted``): a hand that slid along its forearm, or off its data, gets
+   no gradient from the robust terms towards the data it left;
 2. each digit's angles from the start not chosen (``digit_starts``): max-sum often gets the hand
    right and one finger wrong, the previous pose the finger right and the hand a little off;
 3. each digit at each flexion level (``reopen``, ``levels``), except a digit mostly behind an
    object (its pixels are the object's, so any flexion would cost the data nothing); then the
    thumb's MCP and IP alone (``thumb_distal``): in a fist the thumb closes there, its CMC still.
 
-Every function takes ``cost`` (params → objective) and returns the start with its cost."""
+Every function takes ``cost`` (params → objective) and returns the chosen start (and, for the
+digit steps, its cost)."""
 
 from __future__ import annotations
 
@@ -19,9 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhand.refine.parameters import DIGIT_FREE, THUMB_DISTAL, flexion_index
+from jaxhand.refine.parameters import DIGIT_FREE, THUMB_DISTAL, flexion_index, pose_of
 
-__all__ = ["digit_swaps", "flexion_levels", "pick", "sequential", "whole_pose"]
+__all__ = ["digit_swaps", "flexion_levels", "pick", "sequential", "shifted", "whole_pose"]
 
 
 def pick(m, a, b):
@@ -73,6 +77,21 @@ def whole_pose(cost, from_max_sum, c0, previous, move=None):
         use_moved = c_moved < jnp.minimum(c0, c_other)
         start, use_prev = pick(use_moved, start, moved), use_prev | use_moved
     return start, use_prev
+
+
+def shifted(cost, start, base, distances):
+    """Step 1, then: ``start`` moved by ± each of ``distances`` (mm) along each axis of its palm
+    (the hand's axis, across the palm, its normal), the lowest in cost of those moves where
+    it is lower than ``start``'s. One batch (``vmap``): 6 × len(distances) candidates."""
+    R = pose_of(start, base).palm_rotation
+    steps = np.concatenate([np.eye(3) * d * sign for d in distances for sign in (1.0, -1.0)])
+    moves = jnp.asarray(steps, jnp.float32) @ R.T  # (K, 3) in the camera frame
+    cands = jax.tree.map(lambda x: jnp.broadcast_to(x, (len(steps),) + x.shape), start)
+    cands = dict(cands, wrist=start["wrist"] + moves)
+    costs = jax.vmap(cost)(cands)
+    i = jnp.argmin(costs)
+    best = jax.tree.map(lambda x: x[i], cands)
+    return pick(costs[i] < cost(start), start, best)
 
 
 def digit_swaps(cost, start, best, alt_angles):
