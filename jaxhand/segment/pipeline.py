@@ -159,15 +159,6 @@ class Segmenter:
     def _failed(self, flags, hand_point, **kwargs) -> SegmentResult:
         return failed_result(self.intrinsics, self.config.crop_size, flags, hand_point, **kwargs)
 
-    def _plane_near(self, hand_point):
-        """Where the table is looked for: (hand point, ``plane_near_mm``), or None (the whole
-        image) without a usable hand point or with ``plane_near_mm`` None."""
-        r = self.config.plane_near_mm
-        if r is None or hand_point is None:
-            return None
-        hp = np.asarray(hand_point, float)
-        return (hp, r) if np.all(np.isfinite(hp)) and hp[2] > 0 else None
-
     def _segment(self, frame, hand_point) -> SegmentResult:
         cfg, intr = self.config, self.intrinsics
         lap = Laps()
@@ -182,11 +173,13 @@ class Segmenter:
             return self._failed(("empty",), hand_point)
         images: dict = {}
         plane = None  # step 2: table plane (§2.2.1)
-        if cfg.remove_plane:
+        if cfg.remove_plane:  # the table near the hand point, when there is one
+            near = None if cfg.plane_near_mm is None or hand_point is None else (
+                hand_point, cfg.plane_near_mm)  # fmt: skip
             pf = remove_plane(
                 depth, intr, threshold_mm=cfg.plane_threshold_mm,
                 min_area_mm2=cfg.plane_min_area_mm2, iterations=cfg.plane_iterations,
-                rng=self.rng, previous=self.plane, near=self._plane_near(hand_point),
+                rng=self.rng, previous=self.plane, near=near,
             )  # fmt: skip
             plane = self.plane = pf.plane
             if plane is None:

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from jaxhand.camera import Intrinsics
+from jaxhand.camera import Intrinsics, backproject
 
 __all__ = ["Plane", "PlaneFit", "fit_plane", "fit_plane_ransac", "plane_distance", "remove_plane"]
 
@@ -155,8 +155,7 @@ def remove_plane(
     if len(flat) < 3:
         flat = np.flatnonzero(valid)
     r, c = np.divmod(flat, W)
-    z = depth_mm[r, c].astype(float)
-    pts = np.stack([(c - intr.cx) * z / intr.fx, (r - intr.cy) * z / intr.fy, z], axis=-1)
+    pts = backproject(c, r, depth_mm[r, c], intr)
     search = pts
     if near is not None:
         local = _near_points(depth_mm, intr, near, sample_size, rng)
@@ -204,9 +203,8 @@ def _near_points(depth_mm, intr: Intrinsics, near, n: int, rng) -> np.ndarray:
         return np.zeros((0, 3))
     r = rng.integers(r0, r1, size=4 * n)
     c = rng.integers(c0, c1, size=4 * n)
-    z = depth_mm[r, c].astype(float)
-    pts = np.stack([(c - intr.cx) * z / intr.fx, (r - intr.cy) * z / intr.fy, z], axis=-1)
-    pts = pts[(z > 0) & (np.linalg.norm(pts - centre, axis=-1) < radius)]
+    pts = backproject(c, r, depth_mm[r, c], intr)
+    pts = pts[(pts[:, 2] > 0) & (np.linalg.norm(pts - centre, axis=-1) < radius)]
     return pts[:n]
 
 
