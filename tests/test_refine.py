@@ -710,3 +710,91 @@ def test_a_start_that_slid_is_moved_back_along_its_palm():
     at = dict(start, wrist=jnp.asarray(target, jnp.float32))
     kept = starts.shifted(cost, at, base, (20.0, 40.0))
     np.testing.assert_array_equal(np.asarray(kept["wrist"]), np.asarray(at["wrist"]))
+
+
+def _cylinder_distance_by_sampling(pts, end, direction, radius, length, n=400):
+    """Signed distance of pts (P, 3) to a flat-ended cylinder (axis from ``end`` back along
+    −direction for ``length``), brute force: the nearest of dense samples on its side and
+    both caps, negative inside."""
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    a = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    phi = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = np.cos(phi)[:, None] * a + np.sin(phi)[:, None] * b  # (n, 3)
+    t = np.linspace(0.0, length, 120)
+    side = end - t[:, None, None] * d + radius * ring[None]
+    disc = np.linspace(0.0, radius, 40)[:, None, None] * ring[None]
+    surface = np.concatenate([side.reshape(-1, 3), (end + disc).reshape(-1, 3),
+                              (end - length * d + disc).reshape(-1, 3)])  # fmt: skip
+    dist = np.concatenate([
+        np.min(np.linalg.norm(chunk[:, None] - surface[None], axis=-1), axis=1)
+        for chunk in np.array_split(pts, max(1, len(pts) // 20))
+    ])  # fmt: skip
+    along = (end - pts) @ d  # 0 at the wrist end, length at the far end
+    across = np.linalg.norm((pts - end) - ((pts - end) @ d)[:, None] * d, axis=1)
+    inside = (along > 0) & (along < length) & (across < radius)
+    return np.where(inside, -dist, dist)
+
+
+def test_forearm_distance_matches_a_sampled_cylinder():
+    rng = np.random.default_rng(5)
+    end = np.array([20.0, -30.0, 900.0])
+    direction = rng.normal(size=3)
+    direction /= np.linalg.norm(direction)
+    radius, length = 25.0, 150.0
+    pts = end - rng.uniform(-40, 190, (300, 1)) * direction + rng.normal(0, 22, (300, 3))
+    f32 = (jnp.asarray(x, jnp.float32) for x in (pts, end, direction))
+    got = np.asarray(RF.forearm_distance(*f32, radius, length))
+    want = _cylinder_distance_by_sampling(pts, end, direction, radius, length)
+    np.testing.assert_allclose(got, want, atol=0.6)  # the samples lie ≤ 0.4 mm apart
+
+
+def _with_forearm_points(obs, pose, direction, n=300):
+    """``obs``'s data plus ``n`` points on a 25 mm cylinder's visible half from the model's
+    wrist back 80 mm against ``direction``, and the arm fit along ``direction``."""
+    data = RF.sample_data(obs, INTR, CFG.data.n_points)
+    rng = np.random.default_rng(1)
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    a = np.cross(d, [0.0, 0.0, 1.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    b = -b if b[2] > 0 else b  # towards the camera
+    phi = rng.uniform(-1.2, 1.2, n)
+    t = rng.uniform(5.0, 80.0, n)
+    wrist = np.asarray(pose.wrist, float)
+    arm = wrist - t[:, None] * d + 25.0 * (np.cos(phi)[:, None] * b + np.sin(phi)[:, None] * a)
+    pts = jnp.concatenate([data.points, jnp.asarray(arm, jnp.float32)])
+    z = pts[:, 2]
+    return dataclasses.replace(
+        data, points=pts, x=pts[:, 0] / z, y=pts[:, 1] / z, depth=z,
+        weight=jnp.concatenate([data.weight, jnp.ones(n)]), forearm=jnp.asarray(d, jnp.float32),
+    )  # fmt: skip
+
+
+def test_the_forearm_stub_explains_the_forearm_points_and_no_hand_point():
+    """With the stub, points on the forearm behind the wrist cost almost nothing where the hand
+    alone leaves them far from every part; the hand's own points cost what they did. Without
+    an arm fit (NaN) the stub lies along the palm's axis."""
+    pose = _pose(4, spread=0.1)
+    obs, parts = _observe(pose)
+    palm_axis = np.asarray(parts.rotation[0][:, 0])
+    data = _with_forearm_points(obs, pose, palm_axis)
+    prior = RF.Prior.of(pose)
+    params = RF.params_from(pose, pose.palm_rotation)
+    hand_only = CFG.replace(contact=None, points__forearm=None)
+    stub = hand_only.replace(points__forearm=0.6)
+    n_hand = RF.sample_data(obs, INTR, CFG.data.n_points).points.shape[0]
+
+    def points_residuals(cfg, data):
+        r = _residuals(params, pose.palm_rotation, data, prior, SHAPE, LIMITS, INTR, cfg)
+        return np.asarray(r[: data.points.shape[0]])
+
+    off, on = points_residuals(hand_only, data), points_residuals(stub, data)
+    assert np.median(np.abs(off[n_hand:])) > 2.0  # the hand alone cannot explain them
+    assert np.percentile(np.abs(on[n_hand:]), 90) < 0.5
+    np.testing.assert_allclose(on[:n_hand], off[:n_hand], atol=1e-4)
+    no_fit = dataclasses.replace(data, forearm=jnp.full(3, jnp.nan))
+    np.testing.assert_allclose(points_residuals(stub, no_fit), on, atol=1e-4)
+    with pytest.raises(ValueError):
+        RF.PointsTerm(forearm=0.0)

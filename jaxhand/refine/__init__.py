@@ -35,7 +35,13 @@ from jaxhand.refine.config import (
 from jaxhand.refine.contact import opposed
 from jaxhand.refine.context import Prior
 from jaxhand.refine.data import Data, occluded_share, sample_data, visible_share
-from jaxhand.refine.geometry import axis_samples, contour_samples, model_depth, part_distance
+from jaxhand.refine.geometry import (
+    axis_samples,
+    contour_samples,
+    forearm_distance,
+    model_depth,
+    part_distance,
+)
 from jaxhand.refine.objective import residuals
 from jaxhand.refine.parameters import DIGIT_FREE, open_angles, params_from, pose_of
 from jaxhand.refine.solve import RefineOutput, refine
@@ -60,6 +66,7 @@ __all__ = [
     "ThumbTwistTerm",
     "axis_samples",
     "contour_samples",
+    "forearm_distance",
     "model_depth",
     "occluded_share",
     "open_angles",

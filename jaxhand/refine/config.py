@@ -60,12 +60,19 @@ class DataConfig:
 
 @dataclasses.dataclass(frozen=True)
 class PointsTerm:
-    """Hand points to the model's surfaces (``data_terms.points``)."""
+    """Hand points to the model's surfaces (``data_terms.points``) or, nearer, to the forearm's
+    stub behind the wrist: a cylinder along the arm fit's forearm (the palm's axis without one),
+    ``forearm`` times the palm's half-breadth in radius, ``forearm_length`` palm lengths long
+    (``forearm`` None: the hand alone)."""
 
     sigma_mm: float = 4.0
+    forearm: float | None = 0.6
+    forearm_length: float = 2.0
 
     def __post_init__(self) -> None:
-        _positive("PointsTerm", sigma_mm=self.sigma_mm)
+        _positive("PointsTerm", sigma_mm=self.sigma_mm, forearm_length=self.forearm_length)
+        if self.forearm is not None:
+            _positive("PointsTerm", forearm=self.forearm)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """What the objective reads from a frame's ``HandObservation``, in fixed shapes: a random subset of
 the crop's hand pixels as 3D points (mm), the silhouette's distance map (px), the scene's depth,
-the held ball; and how much of each digit the camera can see on it (``visible_share``) or an
-object hides (``occluded_share``), judged on a grid of the crop."""
+the held ball, the arm fit's forearm direction; and how much of each digit the camera can see on
+it (``visible_share``) or an object hides (``occluded_share``), judged on a grid of the crop."""
 
 from __future__ import annotations
 
@@ -29,12 +29,13 @@ class Data(eqx.Module):
     scene: jax.Array  # (S, S) observed depth of every crop pixel (0: none)
     origin: jax.Array  # (2,) crop origin (u0, v0)
     ball: jax.Array  # (4,) the held ball's centre and radius (NaN: none)
+    forearm: jax.Array  # (3,) the arm fit's unit forearm direction, elbow → wrist (NaN: none)
 
 
 def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int = 0) -> Data:
     """A fixed-size uniform random subset of the crop's hand pixels (padding has weight 0; the
-    draw is the same every frame, so equal data give equal results) and the silhouette's
-    distance map."""
+    draw is the same every frame, so equal data give equal results), the silhouette's
+    distance map and the arm fit's forearm direction."""
     S = obs.depth.shape[0]
     valid = obs.depth.reshape(-1) > 0
     key = jax.random.PRNGKey(seed)
@@ -48,8 +49,10 @@ def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int
     grid = jnp.stack(jnp.meshgrid(jnp.arange(S), jnp.arange(S), indexing="ij"), -1)
     sil = jnp.linalg.norm((grid - obs.nearest).astype(jnp.float32), axis=-1)
     weight = (top > 0).astype(jnp.float32)
+    along = obs.arm[2] - obs.arm[1]
+    forearm = along / jnp.linalg.norm(along)  # NaN where the arm fit failed
     return Data(points, rays[:, 0], rays[:, 1], jnp.where(weight > 0, z, 1.0), weight, sil,
-                obs.scene, obs.origin, obs.ball)  # fmt: skip
+                obs.scene, obs.origin, obs.ball, forearm)  # fmt: skip
 
 
 def bilinear(img, r, c):

@@ -1,7 +1,8 @@
 """The data terms: how far the model lies from this frame's observation (mm, over σ, bounded by
 ``DataConfig.robust`` so a mis-segmented pixel cannot drag the hand).
 
-* ``points`` — each sampled hand point's signed distance to the nearest of the 16 parts;
+* ``points`` — each sampled hand point's signed distance to the nearest of the 16 parts (or,
+  with ``PointsTerm.forearm``, to the forearm's stub the hand mask keeps behind the wrist);
 * ``depth`` — the model's rendered depth at those pixels against the observed (§2.6.2's
   evidence, made continuous). One-sided in its bound: where the data lie in front of the model
   something may hide it (a held object's edge labelled skin, a finger rendered a little thin),
@@ -19,17 +20,37 @@ import jax.numpy as jnp
 
 from jaxhand.refine.context import Context, Model
 from jaxhand.refine.data import bilinear
-from jaxhand.refine.geometry import axis_samples, contour_samples, model_depth, part_distance
+from jaxhand.refine.geometry import (
+    axis_samples,
+    contour_samples,
+    forearm_distance,
+    model_depth,
+    part_distance,
+)
 from jaxhand.refine.robust import rho
 
 __all__ = ["contour", "depth", "points", "silhouette"]
 
 
 def points(model: Model, ctx: Context, cfg):
-    """(P,) hand points to the model's surface, ``PointsTerm.sigma_mm``; 0 for padding."""
-    data = ctx.data
+    """(P,) hand points to the model's surface (or the forearm's stub, ``PointsTerm.forearm``),
+    ``PointsTerm.sigma_mm``; 0 for padding."""
+    data, term = ctx.data, cfg.points
     d_pts = jnp.min(part_distance(data.points, model.parts, ctx.shape), axis=1)
-    return data.weight * rho(d_pts / cfg.points.sigma_mm, cfg.data.robust)
+    if term.forearm is not None:
+        d_pts = jnp.minimum(d_pts, _forearm(model, ctx, term))
+    return data.weight * rho(d_pts / term.sigma_mm, cfg.data.robust)
+
+
+def _forearm(model: Model, ctx: Context, term):
+    """(P,) the points' distance to the forearm's stub at the model's wrist: along the arm fit's
+    forearm where it points the hand's way (within 90° of the palm's axis), else the palm's."""
+    shape, palm_axis = ctx.shape, model.parts.rotation[0][:, 0]
+    fit = jnp.nan_to_num(ctx.data.forearm)
+    direction = jnp.where(fit @ palm_axis > 0.0, fit, palm_axis)
+    return forearm_distance(ctx.data.points, model.pose.wrist, direction,
+                            term.forearm * shape.palm_axes[1],
+                            term.forearm_length * shape.lengths[0])  # fmt: skip
 
 
 def depth(model: Model, ctx: Context, cfg):

@@ -10,7 +10,7 @@ import numpy as np
 from jaxhand import hand as H
 from jaxhand import render as R
 
-__all__ = ["axis_samples", "contour_samples", "model_depth", "part_distance"]
+__all__ = ["axis_samples", "contour_samples", "forearm_distance", "model_depth", "part_distance"]
 
 TINY = 1e-6
 AXIS_SAMPLES = (-0.35, 0.0, 0.35)  # along each finger part's axis, fractions of its length
@@ -60,6 +60,20 @@ def part_distance(points, parts: H.PartPoses, shape: H.HandShape):
     d_tip = _tip_sdf(qf[:, :, 2], L[:, 2] / 2, rho[:, 2])
     fingers = jnp.concatenate([d_cyl, d_tip[:, :, None]], axis=2).reshape(-1, 15)
     return jnp.concatenate([d_palm[:, None], fingers], axis=1)
+
+
+def forearm_distance(points, wrist, direction, radius, length):
+    """(P,) signed distance (mm) of points (P, 3) to the forearm's stub: a flat-ended cylinder of
+    ``radius`` running ``length`` mm back from ``wrist`` (3,) against the unit ``direction``
+    (3,), elbow → wrist. The hand mask keeps a band of forearm behind the wrist cut; the stub
+    explains those points, so no part of the hand is drawn onto them."""
+    centre = wrist - direction * (length / 2)
+    rel = points - centre
+    along = rel @ direction
+    across = rel - along[:, None] * direction
+    dx = jnp.abs(along) - length / 2
+    dr = norm(across[:, 0], across[:, 1], across[:, 2]) - radius
+    return jnp.minimum(jnp.maximum(dx, dr), 0.0) + norm(jnp.maximum(dx, 0.0), jnp.maximum(dr, 0.0))
 
 
 def model_depth(x, y, parts: H.PartPoses, shape: H.HandShape):
