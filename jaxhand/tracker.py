@@ -54,6 +54,12 @@ MAX_MOVE_MM = 100.0
 _keypoints = jax.jit(H.keypoints)
 
 
+def palm_axis(parts: H.PartPoses) -> np.ndarray:
+    """The palm's long axis (3,), wrist → knuckles, camera frame: what the host segmentation
+    checks an arm fit's direction against."""
+    return np.asarray(parts.rotation[0], float)[:, 0]
+
+
 def palm_velocity(palm, previous_palm, no_data: bool) -> np.ndarray:
     """The motion model's velocity after a frame (float32 (3,), mm per frame): the palm's
     displacement, capped at ``MAX_MOVE_MM``, and zero after a frame without data (extrapolating
@@ -312,9 +318,11 @@ class Tracker:
                              self.config.step.refine).shape  # fmt: skip
         return HandState.from_parts(state.parts, self.shape, velocity=state.velocity)
 
-    def _segment(self, frame, hand_point):
+    def _segment(self, frame, hand_point, hand_axis=None):
         self.segmenter.rng = np.random.default_rng([self.config.seed, int(frame.index)])
-        return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float))
+        axis = None if hand_axis is None else np.asarray(hand_axis, float)
+        return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float),
+                                      hand_axis=axis)  # fmt: skip
 
     def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None,
                             quality: dict | None = None, palm=None, tracked=None):  # fmt: skip
@@ -327,7 +335,7 @@ class Tracker:
         object with the frame's position, part poses and quality) rebuilds the shape
         calibration's memory and applies the calibrations the run recorded
         (:attr:`recorded_calibrations`)."""
-        seg = self._segment(frame, hand_point)
+        seg = self._segment(frame, hand_point, None if previous is None else palm_axis(previous))
         obs = seg.observation
         if previous is not None:
             obs = self._held_ball(seg, previous)
@@ -414,7 +422,7 @@ class Tracker:
         t0 = time.perf_counter()
         # 1. host: the previous pose moved by the motion model, the frame segmented around it
         prev = state.predicted(self.config.prediction)
-        seg = self._segment(frame, prev.centre[0])
+        seg = self._segment(frame, prev.centre[0], palm_axis(prev))
         obs = self._held_ball(seg, prev)  # the held ball rides with the pose the step starts from
         self.last_observation = obs
         t1 = time.perf_counter()

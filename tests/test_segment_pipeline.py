@@ -104,7 +104,9 @@ def test_config_groups_each_added_rule():
     off = cfg.replace(table_rescue=None)
     assert off.replace(table_rescue__above_plane_mm=2.0).table_rescue == TableRescue(2.0)
     thesis = SegmentConfig.thesis()
-    assert not (thesis.skin_near_hand or thesis.arm_retry or thesis.find_ball)
+    assert not (thesis.skin_near_hand or thesis.arm_retry or thesis.find_ball
+                or thesis.arm_along_hand)  # fmt: skip
+    assert thesis.hand_ball_mm is None and cfg.hand_ball_mm == 190.0
     assert {thesis.arm_cuts_palm, thesis.wrist_in_palm, thesis.table_rescue,
             thesis.calibration} == {None}  # fmt: skip
     assert thesis.arm == cfg.arm and thesis.ball == cfg.ball and hash(thesis) != hash(cfg)
@@ -294,3 +296,60 @@ def test_a_failed_arm_fit_is_tried_again_from_where_the_data_lead(monkeypatch):
     assert np.array_equal(r1.hand_mask, r0.hand_mask)
     assert np.allclose(seg.last_hand_point, off.last_hand_point) and seg.last_arm is None
     assert seg.rng.bit_generator.state == off.rng.bit_generator.state
+
+
+def test_an_arm_fit_against_the_tracked_hand_is_not_trusted(monkeypatch):
+    """A fit that took the hand for the forearm (a sleeve hides the real one) runs the other way:
+    its "wrist" among the fingers, its cut keeping the palm and forearm without them. Given the
+    tracked palm's axis (``hand_axis``) such a fit is flagged ``arm_against_hand`` and the
+    hand-point ball is the hand; without the axis, or with the rule off, the cut drops the
+    fingers."""
+    import jaxhand.segment.pipeline as pipeline
+
+    s = seated_scene(distance=1300.0)
+    f = _frame(s)
+    real_fit = pipeline.fit_arm
+
+    def reversed_fit(*args, **kwargs):
+        arm = real_fit(*args, **kwargs)
+        v = arm.lower_dir
+        return dataclasses.replace(arm, lower_dir=-v, wrist=np.asarray(s["palm"]) + 40.0 * v)
+
+    good = Segmenter(KINECT_V1, skin=SKIN, seed=0).segment(f, hand_point=s["palm"])
+    axis = good.arm.lower_dir  # the hand points along its forearm in this scene
+    monkeypatch.setattr(pipeline, "fit_arm", reversed_fit)
+    cfg = SegmentConfig(arm_along_hand=True, hand_ball_mm=190.0)
+    r = Segmenter(KINECT_V1, config=cfg, skin=SKIN, seed=0).segment(
+        f, hand_point=s["palm"], hand_axis=axis
+    )
+    assert "arm_against_hand" in r.flags and r.ok
+    assert (r.hand_mask & s["hand"]).sum() > 0.95 * s["hand"].sum()
+    assert not np.isfinite(np.asarray(r.observation.arm)).any()
+    for seg, kw in ((Segmenter(KINECT_V1, config=cfg, skin=SKIN, seed=0), {}),
+                    (Segmenter(KINECT_V1, config=cfg.replace(arm_along_hand=False), skin=SKIN,
+                               seed=0), {"hand_axis": axis})):  # fmt: skip
+        r0 = seg.segment(f, hand_point=s["palm"], **kw)
+        assert "arm_against_hand" not in r0.flags
+        assert (r0.hand_mask & s["hand"]).sum() < 0.85 * s["hand"].sum()
+
+
+def test_the_ball_without_an_arm_fit_reaches_an_open_hands_fingertips():
+    """Without a trusted arm fit the hand is the region round the hand point, the palm's centre:
+    an open hand's fingertips lie up to ~150 mm from it, beyond ``max_hand_mm / 2`` (115 mm), so
+    that ball cuts them off; ``hand_ball_mm`` = 190 keeps them."""
+    from test_segment_scenes import hit_ellipsoid, rays
+
+    from jaxhand.segment.hand_cut import cut
+    from jaxhand.segment.hand_points import region_points
+
+    centre = np.array([0.0, 0.0, 800.0])  # a flat 200 mm hand along x, its palm 55 mm in
+    depth = hit_ellipsoid(rays(KINECT_V1), centre, np.eye(3), [100.0, 40.0, 12.0])
+    depth = np.where(np.isfinite(depth) & (depth < 4000), depth, 0.0).astype(np.float32)
+    region = depth > 0
+    palm = centre - np.array([45.0, 0.0, 12.0])
+    small = cut(depth, region, KINECT_V1, 230.0, None, palm)
+    whole = cut(depth, region, KINECT_V1, 230.0, None, palm, ball_mm=190.0)
+    rows, cols, pts = region_points(depth, region, KINECT_V1)
+    tip = np.linalg.norm(pts - palm, axis=1) > 120.0  # the distal 25 mm of the hand
+    assert tip.sum() > 50 and whole.sum() == region.sum()
+    assert not small[rows[tip], cols[tip]].any() and not (small & ~whole).any()

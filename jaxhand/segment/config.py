@@ -122,10 +122,15 @@ class SegmentConfig:
     straight_from_shoulder: bool = False  # ours: a straight arm's elbow from the last shoulder
     # step 7, hand pixels; max_hand_mm / 2 is also the hand-point ball's radius (ours)
     max_hand_mm: float = 230.0
+    # ours: without a trusted arm fit the hand is the region within this distance of the hand
+    # point, the palm's centre: far enough for an open hand's fingertips (max_hand_mm less the
+    # palm offset); None: max_hand_mm / 2
+    hand_ball_mm: float | None = 190.0
     crop_size: int = DEFAULT_CROP_SIZE
     min_hand_points: int = 20
     # added rules (ours; False or None: off, as the thesis)
     skin_near_hand: bool = True  # skin within max_hand_mm / 2 of the hand point joins the region
+    arm_along_hand: bool = True  # an arm fit against the tracked hand's axis is not trusted
     arm_cuts_palm: PalmCutCheck | None = PalmCutCheck()
     wrist_in_palm: WristInPalm | None = WristInPalm()
     arm_retry: bool = True  # a failed arm fit is tried once more from next_hand_point
@@ -146,7 +151,7 @@ class SegmentConfig:
         """The thesis's segmentation: every added rule off (the hand point still follows the data
         without a tracker: the thesis had the Kinect's hand point, §2.1); ``changes`` as
         :meth:`replace`."""
-        off = cls(skin_near_hand=False, arm_cuts_palm=None, wrist_in_palm=None, arm_retry=False,
-                  table_rescue=None, calibration=None, find_ball=False,
-                  plane_near_mm=None)  # fmt: skip
+        off = cls(skin_near_hand=False, arm_along_hand=False, arm_cuts_palm=None,
+                  wrist_in_palm=None, arm_retry=False, table_rescue=None, calibration=None,
+                  find_ball=False, plane_near_mm=None, hand_ball_mm=None)  # fmt: skip
         return off.replace(**changes)

@@ -13,7 +13,8 @@ function and ``SegmentConfig`` field) between them:
 6. two-cylinder arm fit (:mod:`.arm`)                                       — §2.3.2, step 6
    + ours: ``calibration`` on the init frame (:mod:`.calibrate`)
 7. hand pixels distal of the wrist (:mod:`.hand_points`)                    — step 7
-   + ours: ``arm_cuts_palm``, ``wrist_in_palm``, ``table_rescue`` (:mod:`.rules`); the next
+   + ours: ``arm_along_hand``, ``arm_cuts_palm``, ``wrist_in_palm``, ``table_rescue``
+   (:mod:`.rules`); the next
    hand point without a tracker (:mod:`.follow`); ``arm_retry`` (:meth:`Segmenter.segment`)
 + ours: the ball near the hand (:mod:`.ball`), then :func:`jaxhand.observation.make_observation`.
 
@@ -122,18 +123,20 @@ class Segmenter:
 
     # ------------------------------------------------------------------ one frame
 
-    def segment(self, frame, *, hand_point=None) -> SegmentResult:
-        """Segment one frame (``frame.depth_mm``, ``frame.color``); never raises. With
-        ``arm_retry`` a frame without an arm fit is tried again (:meth:`_retry_arm`)."""
+    def segment(self, frame, *, hand_point=None, hand_axis=None) -> SegmentResult:
+        """Segment one frame (``frame.depth_mm``, ``frame.color``); never raises. ``hand_axis``
+        (3,), the tracked palm's long axis (wrist → knuckles), when known: an arm fit pointing
+        against it is not trusted (``arm_along_hand``). With ``arm_retry`` a frame without an
+        arm fit is tried again (:meth:`_retry_arm`)."""
         try:
-            result = self._segment(frame, hand_point)
+            result = self._segment(frame, hand_point, hand_axis)
             if self.config.arm_retry and "no_arm" in result.flags:
-                result = self._retry_arm(frame, result)
+                result = self._retry_arm(frame, result, hand_axis)
             return result
         except Exception as e:  # the tracking loop must go on: report, flag, continue
             return self._failed(("error",), hand_point, error=f"{type(e).__name__}: {e}")
 
-    def _retry_arm(self, frame, result: SegmentResult) -> SegmentResult:
+    def _retry_arm(self, frame, result: SegmentResult, hand_axis=None) -> SegmentResult:
         """Rule ``arm_retry`` (ours): ``result`` (a frame without an arm fit) segmented again from
         its ``next_hand_point`` (the hand point the data lead to, :mod:`.follow`), kept, flagged
         ``arm_retry``, where that finds an arm it trusts; else ``result``, with the segmenter
@@ -144,7 +147,7 @@ class Segmenter:
             return result
         memory = {name: getattr(self, name) for name in self._MEMORY}
         rng_state = self.rng.bit_generator.state
-        retry = self._segment(frame, again)
+        retry = self._segment(frame, again, hand_axis)
         if retry.ok and not {"no_arm", "arm_cuts_palm"} & set(retry.flags):
             return dataclasses.replace(retry, flags=retry.flags + ("arm_retry",))
         for name, value in memory.items():
@@ -159,7 +162,7 @@ class Segmenter:
     def _failed(self, flags, hand_point, **kwargs) -> SegmentResult:
         return failed_result(self.intrinsics, self.config.crop_size, flags, hand_point, **kwargs)
 
-    def _segment(self, frame, hand_point) -> SegmentResult:
+    def _segment(self, frame, hand_point, hand_axis=None) -> SegmentResult:
         cfg, intr = self.config, self.intrinsics
         lap = Laps()
         depth = np.asarray(frame.depth_mm, np.float32)  # step 1
@@ -238,14 +241,13 @@ class Segmenter:
         lap("arm")
         hand, arm_ok, next_hp = hand_step(  # step 7, with its rules
             depth, region, intr, self.config, arm, hp, own_hp=own_hp, last_dir=self._last_dir,
-            shift_offset=self._shift_offset, flags=flags,
+            shift_offset=self._shift_offset, flags=flags, hand_axis=hand_axis,
         )  # fmt: skip
         if plane is not None and cfg.table_rescue is not None and hand.any():  # rule (ours)
             add = rules.table_touching(raw_depth, pf.mask, plane, hand, intr, cfg.table_rescue)
             if add is not None:
-                hand = hand | cut(
-                    raw_depth, add, intr, cfg.max_hand_mm, arm if arm_ok else None, hp
-                )
+                hand = hand | cut(raw_depth, add, intr, cfg.max_hand_mm, arm if arm_ok else None,
+                                  hp, ball_mm=cfg.hand_ball_mm)  # fmt: skip
         images["hand"] = hand
         ball = None
         if skin_on and cfg.find_ball:  # the ball (ours): neither skin nor table, near the hand

@@ -3,6 +3,9 @@
 * :func:`skin_near_hand` (``SegmentConfig.skin_near_hand``), after step 4: skin pixels near the
   hand point join the arm region even where they are cut off from the seed (a hand split by a
   held ball or by shadow holes between the fingers).
+* :func:`arm_against_hand` (``arm_along_hand``), in step 7: an arm fit whose forearm points
+  against the tracked hand's axis took the hand for a forearm (a sleeve hides the real one),
+  and its cut would drop the fingers; the hand-point ball is used.
 * :func:`palm_cut` (``arm_cuts_palm``), in step 7: an arm fit whose wrist cut keeps much less
   than the ball around the hand point disagrees with the hand, and the ball is used.
 * :func:`wrist_in_palm` (``wrist_in_palm``), in step 7: a trusted fit whose wrist lies inside
@@ -28,13 +31,23 @@ from jaxhand.segment.config import PalmCutCheck, TableRescue, WristInPalm
 from jaxhand.segment.hand_points import hand_pixels
 from jaxhand.segment.plane import Plane, plane_distance
 
-__all__ = ["palm_cut", "skin_near_hand", "table_touching", "wrist_in_palm"]
+__all__ = ["arm_against_hand", "palm_cut", "skin_near_hand", "table_touching", "wrist_in_palm"]
 
 
 def skin_near_hand(depth, skin, intr: Intrinsics, hand_point, max_hand_mm: float) -> np.ndarray:
     """Skin pixels (H, W) bool within ``max_hand_mm / 2`` of the hand point (3,) mm: the hand's
     skin, whether or not it is connected to the seed's component (ORed into the region)."""
     return hand_pixels(depth, skin, intr, hand_point=hand_point, max_hand_mm=max_hand_mm)
+
+
+def arm_against_hand(arm: ArmFit, hand_axis) -> bool:
+    """Whether the fit's forearm (elbow → wrist) points more than 90° from ``hand_axis`` (3,),
+    the tracked palm's wrist → knuckles axis (False when that is None). The wrist bends at most
+    about 80° either way, so a forearm beyond 90° of the hand runs the wrong way: its "wrist"
+    lies among the fingers, and the cut past it would keep the palm and forearm without them."""
+    if hand_axis is None or not np.all(np.isfinite(hand_axis)):
+        return False
+    return float(np.asarray(arm.lower_dir, float) @ np.asarray(hand_axis, float)) < 0.0
 
 
 def palm_cut(depth, region, hand, intr: Intrinsics, hand_point, rule: PalmCutCheck, *,
