@@ -115,9 +115,10 @@ PREDICTED = dataclasses.replace(CONFIG, prediction=1.0)  # host-side: the same c
 
 def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
     """With ``prediction`` the hypotheses and the hand point are centred on the previous pose
-    moved by the last palm displacement, and a held ball rides with that moved pose (its
-    memory is given it: ``BallMemory.update``); the new velocity is the palm's observed displacement
-    (from the unmoved previous pose), and a frame without data zeroes it."""
+    moved by the last palm displacement, a held ball rides with that moved pose (its memory is
+    given it: ``BallMemory.update``) and the segmenter is given its palm's axis; the new
+    velocity is the palm's observed displacement (from the unmoved previous pose), and a frame
+    without data zeroes it."""
     seen = {}
     real_step, real_segment = tracker_module.device_step, Tracker._segment
 
@@ -125,9 +126,9 @@ def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
         seen["prev"] = np.asarray(prev.centre)
         return real_step(prev, *args)
 
-    def segment(self, frame, hand_point):
-        seen["hand_point"] = np.asarray(hand_point)
-        return real_segment(self, frame, hand_point)
+    def segment(self, frame, hand_point, hand_axis=None):
+        seen["hand_point"], seen["hand_axis"] = np.asarray(hand_point), hand_axis
+        return real_segment(self, frame, hand_point, hand_axis)
 
     real_update = BallMemory.update
 
@@ -146,6 +147,8 @@ def test_motion_prediction_moves_the_previous_pose(recording, monkeypatch):
     c0 = np.asarray(start.parts.centre)
     np.testing.assert_allclose(seen["prev"], c0 + v, atol=1e-4)
     np.testing.assert_allclose(seen["hand_point"], c0[0] + v, atol=1e-4)
+    # the arm fit is checked against the palm's axis, which the prediction does not turn
+    np.testing.assert_allclose(seen["hand_axis"], np.asarray(start.parts.rotation[0])[:, 0])
     np.testing.assert_allclose(seen["ball_palm"], c0[0] + v, atol=1e-4)
     kp0 = np.asarray(tracker_module._keypoints(start.parts, tracker.shape))
     np.testing.assert_allclose(seen["ball_tips"], kp0 + v, atol=1e-3)
