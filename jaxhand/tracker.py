@@ -320,9 +320,8 @@ class Tracker:
 
     def _segment(self, frame, hand_point, hand_axis=None):
         self.segmenter.rng = np.random.default_rng([self.config.seed, int(frame.index)])
-        axis = None if hand_axis is None else np.asarray(hand_axis, float)
         return self.segmenter.segment(frame, hand_point=np.asarray(hand_point, float),
-                                      hand_axis=axis)  # fmt: skip
+                                      hand_axis=hand_axis)  # fmt: skip
 
     def replay_segmentation(self, frame, hand_point, previous: H.PartPoses | None = None,
                             quality: dict | None = None, palm=None, tracked=None):  # fmt: skip

@@ -794,7 +794,7 @@ def test_the_forearm_stub_explains_the_forearm_points_and_no_hand_point():
     assert np.median(np.abs(off[n_hand:])) > 2.0  # the hand alone cannot explain them
     assert np.percentile(np.abs(on[n_hand:]), 90) < 0.5
     np.testing.assert_allclose(on[:n_hand], off[:n_hand], atol=1e-4)
-    no_fit = dataclasses.replace(data, forearm=jnp.full(3, jnp.nan))
+    no_fit = dataclasses.replace(data, forearm=RF.sample_data(obs, INTR, 8).forearm)  # no arm
     np.testing.assert_allclose(points_residuals(stub, no_fit), on, atol=1e-4)
     with pytest.raises(ValueError):
         RF.PointsTerm(forearm=0.0)

@@ -29,7 +29,7 @@ class Data(eqx.Module):
     scene: jax.Array  # (S, S) observed depth of every crop pixel (0: none)
     origin: jax.Array  # (2,) crop origin (u0, v0)
     ball: jax.Array  # (4,) the held ball's centre and radius (NaN: none)
-    forearm: jax.Array  # (3,) the arm fit's unit forearm direction, elbow → wrist (NaN: none)
+    forearm: jax.Array  # (3,) the arm fit's unit forearm direction, elbow → wrist (0: none)
 
 
 def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int = 0) -> Data:
@@ -50,7 +50,7 @@ def sample_data(obs: HandObservation, intr: Intrinsics, n_points: int, seed: int
     sil = jnp.linalg.norm((grid - obs.nearest).astype(jnp.float32), axis=-1)
     weight = (top > 0).astype(jnp.float32)
     along = obs.arm[2] - obs.arm[1]
-    forearm = along / jnp.linalg.norm(along)  # NaN where the arm fit failed
+    forearm = jnp.nan_to_num(along / jnp.linalg.norm(along))  # 0 where the arm fit failed
     return Data(points, rays[:, 0], rays[:, 1], jnp.where(weight > 0, z, 1.0), weight, sil,
                 obs.scene, obs.origin, obs.ball, forearm)  # fmt: skip
 

@@ -46,7 +46,7 @@ def _forearm(model: Model, ctx: Context, term):
     """(P,) the points' distance to the forearm's stub at the model's wrist: along the arm fit's
     forearm where it points the hand's way (within 90° of the palm's axis), else the palm's."""
     shape, palm_axis = ctx.shape, model.parts.rotation[0][:, 0]
-    fit = jnp.nan_to_num(ctx.data.forearm)
+    fit = ctx.data.forearm
     direction = jnp.where(fit @ palm_axis > 0.0, fit, palm_axis)
     return forearm_distance(ctx.data.points, model.pose.wrist, direction,
                             term.forearm * shape.palm_axes[1],

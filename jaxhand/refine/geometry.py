@@ -24,19 +24,21 @@ def norm(*xs):
     return jnp.sqrt(sum(x * x for x in xs) + TINY)
 
 
-def _cylinder_sdf(q, half, rho):
-    dx = jnp.abs(q[..., 0]) - half
-    dr = norm(q[..., 1], q[..., 2]) - rho
+def _slab_tube(dx, dr):
+    """Signed distance to the intersection of a slab and a tube, from the signed distances
+    ``dx`` past the slab's faces and ``dr`` past the tube's wall: a flat-ended cylinder."""
     return jnp.minimum(jnp.maximum(dx, dr), 0.0) + norm(jnp.maximum(dx, 0.0), jnp.maximum(dr, 0.0))
+
+
+def _cylinder_sdf(q, half, rho):
+    return _slab_tube(jnp.abs(q[..., 0]) - half, norm(q[..., 1], q[..., 2]) - rho)
 
 
 def _tip_sdf(q, half, rho):
     s1 = jnp.maximum(half - rho, -half)
     r = norm(q[..., 1], q[..., 2])
     cap = norm(q[..., 0] - s1, r) - rho
-    dx = -half - q[..., 0]
-    dr = r - rho
-    cyl = jnp.minimum(jnp.maximum(dx, dr), 0.0) + norm(jnp.maximum(dx, 0.0), jnp.maximum(dr, 0.0))
+    cyl = _slab_tube(-half - q[..., 0], r - rho)
     return jnp.where(q[..., 0] > s1, cap, cyl)
 
 
@@ -71,9 +73,8 @@ def forearm_distance(points, wrist, direction, radius, length):
     rel = points - centre
     along = rel @ direction
     across = rel - along[:, None] * direction
-    dx = jnp.abs(along) - length / 2
-    dr = norm(across[:, 0], across[:, 1], across[:, 2]) - radius
-    return jnp.minimum(jnp.maximum(dx, dr), 0.0) + norm(jnp.maximum(dx, 0.0), jnp.maximum(dr, 0.0))
+    return _slab_tube(jnp.abs(along) - length / 2,
+                      norm(across[:, 0], across[:, 1], across[:, 2]) - radius)  # fmt: skip
 
 
 def model_depth(x, y, parts: H.PartPoses, shape: H.HandShape):

@@ -120,7 +120,7 @@ class SegmentConfig:
     ransac_batch: int = 256
     ransac_batches: int = 4  # without a previous fit; with one, a single batch
     straight_from_shoulder: bool = False  # ours: a straight arm's elbow from the last shoulder
-    # step 7, hand pixels; max_hand_mm / 2 is also the hand-point ball's radius (ours)
+    # step 7, hand pixels; max_hand_mm / 2 is also the ball arm_cuts_palm compares a cut with
     max_hand_mm: float = 230.0
     # ours: without a trusted arm fit the hand is the region within this distance of the hand
     # point, the palm's centre: far enough for an open hand's fingertips (max_hand_mm less the

@@ -63,7 +63,7 @@ def hand_step(depth, region, intr: Intrinsics, cfg: SegmentConfig, arm: ArmFit, 
                               min_points=cfg.min_hand_points)  # fmt: skip
         if kept is not None:
             flags.append("arm_cuts_palm")
-            return (kept if cfg.hand_ball_mm is None else ball()), False, data_lead(last_dir)
+            return ball(), False, data_lead(last_dir)
     offset = cfg.arm.palm_offset_mm
     follows = own_hp and arm.straight  # the wrist hung on our own hand point: follow the data
     next_hp = data_lead(arm.lower_dir) if follows else arm.wrist + offset * arm.lower_dir
