@@ -29,10 +29,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from jax.flatten_util import ravel_pytree
 
 from jaxhand import hand as H
+from jaxhand import least_squares
 from jaxhand import rotations as rot
 from jaxhand.camera import Intrinsics
 from jaxhand.refine import (
@@ -324,8 +324,7 @@ def _solve(datas, poses, mask, base_shape, theta0, centre, sigma, limits, intr, 
     def fn(y, a):
         return _residuals(y, a, intr, cfg)
 
-    solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
-    sol = optx.least_squares(fn, solver, y0, args, max_steps=steps, throw=False)
+    sol = least_squares.solve(fn, y0, args, steps)
     c0, c = jnp.sum(fn(y0, args) ** 2), jnp.sum(fn(sol.value, args) ** 2)
     y = jax.tree.map(lambda a, b: jnp.where(c <= c0, a, b), sol.value, y0)
     # Gauss–Newton covariance of θ: (JᵀJ)⁻¹ at the solution, the poses' uncertainty included

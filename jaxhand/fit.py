@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from jaxhand import aot
+from jaxhand import aot, least_squares
 from jaxhand import hand as H
 from jaxhand import rotations as rot
 
@@ -148,8 +148,6 @@ def _solve(kp_obs, base_shape, limits, cfg: _Config, max_steps: int):
         _thumb_normals(finite_kp, pose0.palm_rotation)
     )
 
-    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6)
-
     def one(angles0):
         params = {
             "wrist": pose0.wrist,
@@ -164,7 +162,7 @@ def _solve(kp_obs, base_shape, limits, cfg: _Config, max_steps: int):
             }
         args = (kp_obs, pose0, base_shape, limits)
         fn = lambda p, a: _residuals(p, a, cfg)  # noqa: E731
-        sol = optx.least_squares(fn, solver, params, args, max_steps=max_steps, throw=False)
+        sol = least_squares.solve(fn, params, args, max_steps, rtol=1e-6, atol=1e-6)
         cost = jnp.sum(fn(sol.value, args) ** 2)
         return sol.value, cost, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
 

@@ -18,9 +18,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from jaxhand import hand as H
+from jaxhand import least_squares
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
 from jaxhand.refine.config import RefineConfig
@@ -117,10 +117,9 @@ def search_poses(
     _, top = jax.lax.top_k(-start_costs, keep)
     take = functools.partial(jax.tree.map, lambda x: x[top])
     p0, bases, pri = take(params), rotations[top], take(priors)
-    solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
 
     def solve(p, base, prior):
-        sol = optx.least_squares(fn, solver, p, (base, prior), max_steps=steps, throw=False)
+        sol = least_squares.solve(fn, p, (base, prior), steps)
         c1 = cost(sol.value, base, prior)
         c0 = cost(p, base, prior)
         better = jnp.isfinite(c1) & (c1 <= c0)

@@ -2,11 +2,11 @@
 
     chosen part poses ─► inverse kinematics ─► kinematic pose ─► the search over starts
         (whole poses, moved along the palm, each digit's angles and flexions)
-        ─► Levenberg–Marquardt (optimistix, ``RefineConfig.steps`` iterations) on the objective
-        ─► forward kinematics ─► refined part poses (the next frame's previous pose)
+        ─► Levenberg–Marquardt (``jaxhand.least_squares``, ``RefineConfig.steps`` iterations)
+        on the objective ─► forward kinematics ─► refined part poses (the next frame's previous)
 
 The budget is fixed and the shapes static (``throw=False``), so the step compiles once; the
-gradients are jax's (forward mode: 27 parameters, ~1000 residuals). The result is kept only
+Jacobian is jax's forward mode, dense (27 parameters, ~1000 residuals). The result is kept only
 where it lowers the objective below the max-sum result's, and never without data."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 
 from jaxhand import hand as H
+from jaxhand import least_squares
 from jaxhand.camera import Intrinsics
 from jaxhand.observation import HandObservation
 from jaxhand.refine import starts
@@ -83,7 +83,6 @@ def refine(
         r = fn(p, args)
         return jnp.sum(r * r)
 
-    solver = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
     start = from_max_sum = params_from(pose0, base)
     c0 = cost(start)
     # the cost of start, once a candidate has been compared with it (recomputed after the
@@ -108,7 +107,7 @@ def refine(
             at = H.forward(pose_of(start, base), shape)
             skip = occluded_share(at, shape, data, intr, margin) > search.reopen_occluded
         start, best = starts.flexion_levels(cost, start, best, search, skip)
-    sol = optx.least_squares(fn, solver, start, args, max_steps=cfg.steps, throw=False)
+    sol = least_squares.solve(fn, start, args, cfg.steps)
     c = cost(sol.value)
     # LM accepts only decreasing steps; be explicit, and never refine without data
     keep = (c <= c0) & obs.ok
