@@ -21,6 +21,8 @@ Recordings as ``benchmarks/accuracy.py`` (``OUT/recordings``, made if absent). W
 ``OUT/from_truth_CONFIG/MOTION_sS.csv`` (per frame: grade, mean and worst keypoint error, the
 fingertips' errors, the segmentation's flags) and ``OUT/from_truth_CONFIG.md`` (the grades'
 shares per recording and the frames graded BAD). Default OUT ``benchmarks/results/accuracy``.
+With ``--suite``, each world's keypoints are kept in ``OUT/from_truth_suite_SUITE_CONFIG/``
+as it finishes, and a rerun (or a chunk run beside it, ``--only``) skips the worlds kept.
 """
 
 from __future__ import annotations
@@ -85,17 +87,28 @@ def run_suite(args, hyp) -> int:
     from jaxhand.io import open_recording
 
     tag = f"from_truth_suite_{args.suite}_{args.config}" + hypotheses_tag(hyp)
+    keep = args.out / tag  # each world's keypoints as it finishes: a rerun skips it
+    keep.mkdir(parents=True, exist_ok=True)
     rows = []
     for world in suites.selected(args.suite, args.only):
         name = suites.name(world)
         rec = open_recording(suites.recording(args.suite_out, args.suite, world))
         t0 = time.perf_counter()
-        pos, kp, _ = from_truth(rec, config_for(args.config, 0, hyp), 1, None)
+        done = keep / f"{name}.npz"
+        if done.exists():
+            with np.load(done) as z:
+                pos, kp, wall = z["positions"], z["keypoints"], None
+        else:
+            pos, kp, _ = from_truth(rec, config_for(args.config, 0, hyp), 1, None)
+            wall = time.perf_counter() - t0
+            np.savez(keep / f"{name}.tmp.npz", positions=pos, keypoints=kp)
+            (keep / f"{name}.tmp.npz").replace(done)
         report = summarize(kp, rec.groundtruth_keypoints()[pos])
-        rows.append(suite_report.row(world, report, run=name, wall_s=time.perf_counter() - t0))
+        rows.append(suite_report.row(world, report, run=name, wall_s=wall))
         r = rows[-1]
+        took = "done before" if wall is None else f"{wall:.0f} s"
         print(f"{name}: {r['mean_mm']:.1f} mm, GOOD {100 * r['good']:.0f} %, BAD "
-              f"{100 * r['bad']:.0f} % ({r['wall_s']:.0f} s)", flush=True)  # fmt: skip
+              f"{100 * r['bad']:.0f} % ({took})", flush=True)  # fmt: skip
     stem = tag + ("_part" if args.only else "")
     suite_report.write(args.out, stem, args.suite, args.config + " from the truth", rows)
     print((args.out / f"{stem}.md").read_text())
