@@ -6,7 +6,8 @@ compares the step against: the objective's forward-mode and reverse-mode derivat
 compiled and run. Here the residuals carry a custom JVP whose rule forms the dense Jacobian by
 forward mode (the parameters' basis pushed through in one batch) beside the values, so the
 linear map optimistix sees is a product with that matrix, free to materialise and transpose.
-The iterations are the same; the solve compiles and runs in roughly half the time.
+The iterations are the same; the solve compiles and runs in much less time (measured in
+docs/kernels_history.md).
 
 The custom JVP differentiates with respect to the parameters only: ``args`` are constants of
 the solve (differentiate the residuals themselves, not this wrapper, for anything else).
