@@ -57,13 +57,12 @@ def hand_step(depth, region, intr: Intrinsics, cfg: SegmentConfig, arm: ArmFit, 
         flags.append("arm_against_hand")
         return ball(), False, data_lead(last_dir)
     hand = cut(depth, region, intr, cfg.max_hand_mm, arm, hp)
-    if cfg.arm_cuts_palm is not None:
-        kept = rules.palm_cut(depth, region, hand, intr, hp, cfg.arm_cuts_palm,
-                              max_hand_mm=cfg.max_hand_mm,
-                              min_points=cfg.min_hand_points)  # fmt: skip
-        if kept is not None:
-            flags.append("arm_cuts_palm")
-            return ball(), False, data_lead(last_dir)
+    if cfg.arm_cuts_palm is not None and rules.palm_cut(
+        depth, region, hand, intr, hp, cfg.arm_cuts_palm, max_hand_mm=cfg.max_hand_mm,
+        min_points=cfg.min_hand_points,
+    ):  # fmt: skip
+        flags.append("arm_cuts_palm")
+        return ball(), False, data_lead(last_dir)
     offset = cfg.arm.palm_offset_mm
     follows = own_hp and arm.straight  # the wrist hung on our own hand point: follow the data
     next_hp = data_lead(arm.lower_dir) if follows else arm.wrist + offset * arm.lower_dir

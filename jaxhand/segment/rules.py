@@ -51,15 +51,15 @@ def arm_against_hand(arm: ArmFit, hand_axis) -> bool:
 
 
 def palm_cut(depth, region, hand, intr: Intrinsics, hand_point, rule: PalmCutCheck, *,
-             max_hand_mm: float, min_points: int) -> np.ndarray | None:  # fmt: skip
-    """The hand-point ball (region pixels within ``max_hand_mm / 2`` of the hand point, the hand
-    without an arm fit) when the arm's wrist cut ``hand`` keeps less than ``rule.keep`` of its
-    pixels, else None. A cut keeping so little disagrees with the hand (a raised hand whose
-    forearm hides behind it, where a wrong straight fit puts the wrist into the palm); a right
-    cut keeps about as many pixels as the ball."""
+             max_hand_mm: float, min_points: int) -> bool:  # fmt: skip
+    """Whether the arm's wrist cut ``hand`` keeps less than ``rule.keep`` of the pixels of the
+    hand-point ball (region pixels within ``max_hand_mm / 2`` of the hand point; at least
+    ``min_points`` of them). A cut keeping so little disagrees with the hand (a raised hand
+    whose forearm hides behind it, where a wrong straight fit puts the wrist into the palm); a
+    right cut keeps about as many pixels as the ball."""
     ball = hand_pixels(depth, region, intr, hand_point=hand_point, max_hand_mm=max_hand_mm)
     n = int(ball.sum())
-    return ball if n >= min_points and int(hand.sum()) < rule.keep * n else None
+    return n >= min_points and int(hand.sum()) < rule.keep * n
 
 
 def wrist_in_palm(arm: ArmFit, hand_point, palm_offset_mm: float, rule: WristInPalm):
