@@ -30,8 +30,10 @@ Expect about 25 minutes per draw of the five recordings at N = 8100 on a 2-core 
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import json
+import re
 import statistics
 import sys
 import time
@@ -42,12 +44,28 @@ MOTIONS = ("abduction", "flex", "reach", "cross", "fast")
 DONE_WHEN = {"mean_mm": 10.0, "good": 0.80, "bad": 0.05}  # the tracker issue's targets
 
 
+def refine_changes(items) -> dict:
+    """``--refine KEY=VALUE`` options as ``RefineConfig.replace`` arguments: each VALUE a Python
+    literal (``collision=None``, ``starts__shifts_mm=(20.0,)``, ``steps=12``)."""
+    changes = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--refine wants KEY=VALUE, got {item!r}")
+        try:
+            changes[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError) as err:
+            raise ValueError(f"--refine {key}: {value!r} is not a Python literal") from err
+    return changes
+
+
 def config_for(name: str, draw: int, hypotheses: tuple[int, int, int],
-               calibration: str | None = None):  # fmt: skip
+               calibration: str | None = None, refine: dict | None = None):  # fmt: skip
     """The tracker configuration of a draw: ``thesis`` (max-sum alone, ``TrackerConfig.thesis``)
     or ``refine`` (the default configuration, ``jaxhand track``; the refinement's point sample
     seeded with the draw too); ``calibration`` a shape-calibration mode other than the
-    default's (``jaxhand.calibrate``)."""
+    default's (``jaxhand.calibrate``); ``refine`` changes to the refinement's settings
+    (``refine_changes``)."""
     from jaxhand.tracker import TrackerConfig
 
     extra = {} if calibration is None else {"calibration": calibration}
@@ -56,15 +74,24 @@ def config_for(name: str, draw: int, hypotheses: tuple[int, int, int],
     if name != "refine":
         raise ValueError(f"unknown config {name!r}: thesis or refine")
     cfg = TrackerConfig.with_hypotheses(*hypotheses, seed=draw, **extra)
-    step = dataclasses.replace(cfg.step, refine=cfg.step.refine.replace(data__seed=draw))
+    changes = {"data__seed": draw, **(refine or {})}
+    step = dataclasses.replace(cfg.step, refine=cfg.step.refine.replace(**changes))
     return dataclasses.replace(cfg, step=step)
 
 
 def config_tag(args, hyp) -> str:
     """The configuration's part of result names: ``refine``, ``thesis``, then the hypothesis
-    counts where not the thesis's and ``_cal-MODE`` with ``--calibration``."""
+    counts where not the thesis's, ``_cal-MODE`` with ``--calibration`` and each ``--refine``
+    change (``_KEY-VALUE``, commas made ``_``, other characters than letters, digits, ``.``
+    and ``-`` dropped)."""
     tag = args.config + hypotheses_tag(hyp)
-    return tag + (f"_cal-{args.calibration}" if args.calibration else "")
+    calibration = getattr(args, "calibration", None)
+    tag += f"_cal-{calibration}" if calibration else ""
+    for item in getattr(args, "refine", None) or ():
+        key, _, value = item.partition("=")
+        text = f"{key.replace('__', '.')}-{value.replace(',', '_')}"
+        tag += "_" + re.sub(r"[^A-Za-z0-9._-]", "", text)
+    return tag
 
 
 def recording(out: Path, motion: str, subject: int) -> Path:
@@ -176,7 +203,8 @@ def run_suite(args, hyp, frames) -> int:
         t0 = time.perf_counter()
         tracked = _finished(out, frames) is None
         if tracked:  # new, or interrupted: (re)start where it stopped
-            track_recording(rec, out, config=config_for(args.config, 0, hyp, args.calibration),
+            track_recording(rec, out, config=config_for(args.config, 0, hyp, args.calibration,
+                                                      refine_changes(args.refine)),
                             resume=True,
                             stop=frames, progress=False)  # fmt: skip
         if frames is None:
@@ -206,6 +234,12 @@ def main(argv=None) -> int:
         default=None,
         help="the shape calibration's mode (default: the configuration's)",
     )
+    ap.add_argument(
+        "--refine",
+        action="append",
+        metavar="KEY=VALUE",
+        help="change a refinement setting (RefineConfig.replace; repeatable)",
+    )
     ap.add_argument("--motions", default=",".join(MOTIONS))
     ap.add_argument("--subjects", default="0", help="synthetic subjects (jaxhand synth --seed)")
     ap.add_argument("--draws", default="0,1,2", help="draw seeds (module doc)")
@@ -221,6 +255,10 @@ def main(argv=None) -> int:
         help="where the suites' recordings are made (benchmarks/suites.py)",
     )
     args = ap.parse_args(argv)
+    try:
+        refine_changes(args.refine)
+    except ValueError as err:
+        ap.error(str(err))
 
     import numpy as np
 
@@ -254,7 +292,8 @@ def main(argv=None) -> int:
                 run = _finished(out, frames)
                 tracked = run is None
                 if tracked:  # new, or interrupted: (re)start where it stopped
-                    cfg = config_for(args.config, draw, hyp, args.calibration)
+                    cfg = config_for(args.config, draw, hyp, args.calibration,
+                                     refine_changes(args.refine))  # fmt: skip
                     run = track_recording(rec, out, config=cfg,
                                           resume=True, stop=frames, progress=False)  # fmt: skip
                 if frames is None:

@@ -34,7 +34,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from accuracy import MOTIONS, ROOT, config_for, hypotheses_tag, recording
+from accuracy import (
+    MOTIONS,
+    ROOT,
+    config_for,
+    config_tag,
+    recording,
+    refine_changes,
+)
 
 
 def from_truth(rec, config, first: int = 1, stop: int | None = None):
@@ -86,7 +93,7 @@ def run_suite(args, hyp) -> int:
     from jaxhand.evaluate import summarize
     from jaxhand.io import open_recording
 
-    tag = f"from_truth_suite_{args.suite}_{args.config}" + hypotheses_tag(hyp)
+    tag = f"from_truth_suite_{args.suite}_" + config_tag(args, hyp)
     keep = args.out / tag  # each world's keypoints as it finishes: a rerun skips it
     keep.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -99,7 +106,9 @@ def run_suite(args, hyp) -> int:
             with np.load(done) as z:
                 pos, kp, wall = z["positions"], z["keypoints"], None
         else:
-            pos, kp, _ = from_truth(rec, config_for(args.config, 0, hyp), 1, None)
+            pos, kp, _ = from_truth(
+                rec, config_for(args.config, 0, hyp, refine=refine_changes(args.refine)), 1, None
+            )
             wall = time.perf_counter() - t0
             np.savez(keep / f"{name}.tmp.npz", positions=pos, keypoints=kp)
             (keep / f"{name}.tmp.npz").replace(done)
@@ -119,6 +128,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy")
     ap.add_argument("--config", default="refine", choices=("refine", "thesis"))
+    ap.add_argument(
+        "--refine",
+        action="append",
+        metavar="KEY=VALUE",
+        help="change a refinement setting (RefineConfig.replace; repeatable)",
+    )
     ap.add_argument("--motions", default=",".join(MOTIONS))
     ap.add_argument("--subject", type=int, default=0)
     ap.add_argument("--frames", default=None, metavar="A:B", help="frames A..B-1 from the truth")
@@ -127,6 +142,10 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help="with --suite: these names or seeds (a chunk)")
     ap.add_argument("--suite-out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     args = ap.parse_args(argv)
+    try:
+        refine_changes(args.refine)
+    except ValueError as err:
+        ap.error(str(err))
 
     from jaxhand import evaluate as E
     from jaxhand import hand as H
@@ -139,7 +158,7 @@ def main(argv=None) -> int:
     if args.frames:
         a, b = args.frames.split(":")
         first, stop = max(1, int(a)), int(b)
-    tag = f"from_truth_{args.config}" + hypotheses_tag(hyp)
+    tag = "from_truth_" + config_tag(args, hyp)
     (args.out / tag).mkdir(parents=True, exist_ok=True)
     lines = [
         "| recording | frames | mean mm | GOOD | OK | BAD | BAD frames |",
@@ -150,7 +169,9 @@ def main(argv=None) -> int:
             ap.error(f"unknown motion {motion!r}; motions are {', '.join(MOTIONS)}")
         rec = open_recording(recording(args.out, motion, args.subject))
         t0 = time.perf_counter()
-        pos, kp, flags = from_truth(rec, config_for(args.config, 0, hyp), first, stop)
+        pos, kp, flags = from_truth(
+            rec, config_for(args.config, 0, hyp, refine=refine_changes(args.refine)), first, stop
+        )
         gt = rec.groundtruth_keypoints()[pos]
         grades = E.grade_frames(kp, gt)
         err = E.keypoint_errors(kp, gt)

@@ -32,3 +32,22 @@ def test_pooled_figures_weigh_every_frame_and_the_breakdown_splits_by_value():
     by = suite_report.breakdown([a, b])["camera"]
     assert by["d435"]["mean_mm"] == pytest.approx(3.0) and by["tof"]["bad"] == pytest.approx(0.5)
     assert suite_report.breakdown([a, b])["motion"]["x"]["recordings"] == 2
+
+
+def test_refine_changes_reach_the_benchmarks_configuration_and_its_name():
+    """``accuracy.py --refine KEY=VALUE``: each VALUE a Python literal, applied by
+    ``RefineConfig.replace`` beside the draw's seed, and named in the results' tag."""
+    import argparse
+
+    import accuracy
+
+    changes = accuracy.refine_changes(["collision=None", "starts__abductions=(-0.3, 0.3)"])
+    assert changes == {"collision": None, "starts__abductions": (-0.3, 0.3)}
+    cfg = accuracy.config_for("refine", 2, (20, 5, 81), refine=changes).step.refine
+    assert cfg.collision is None and cfg.starts.abductions == (-0.3, 0.3)
+    assert cfg.data.seed == 2
+    args = argparse.Namespace(config="refine", calibration=None, refine=["steps=12"])
+    assert accuracy.config_tag(args, (20, 5, 81)) == "refine_steps-12"
+    for bad in (["steps"], ["steps=twelve"], ["=3"]):
+        with pytest.raises(ValueError):
+            accuracy.refine_changes(bad)
