@@ -255,9 +255,11 @@ def std_mm(shape: H.HandShape, theta_std: dict) -> H.HandShape:
 def objective_config(refine: RefineConfig) -> RefineConfig:
     """The refinement's objective as calibration uses it: its data terms, limits, coupling and
     the pose against the tracked one, without the held ball's contact rules (a frame's ball is
-    not kept), with the model's contour on the silhouette (without it nothing stops a radius
-    from growing over pixels that are not the hand's)."""
-    return refine.replace(contact=None, held=None, contour=ContourTerm())
+    not kept) or the fingers' collision term (the radii are what it measures: fingers pressed
+    together would be thinned rather than moved apart), with the model's contour on the
+    silhouette (without it nothing stops a radius from growing over pixels that are not the
+    hand's)."""
+    return refine.replace(contact=None, held=None, collision=None, contour=ContourTerm())
 
 
 @functools.partial(jax.jit, static_argnames=("intr", "n_points", "seed"))

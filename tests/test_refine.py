@@ -283,9 +283,15 @@ def test_config_rejects_bad_values():
 # the hand's pixels, data in front of the model cost as much as data behind it (and no
 # digit was reopened)
 BLIND = CFG.replace(
-    data__occluder_margin_mm=None, depth__occluded_robust=CFG.data.robust, starts__reopen=False
+    data__occluder_margin_mm=None,
+    depth__occluded_robust=CFG.data.robust,
+    starts__reopen=False,
+    collision=None,
 )
 NO_REOPEN = CFG.replace(starts__reopen=False)
+# the depth term's occluder rule alone: neither the hand's own pixels hiding a digit nor the
+# fingers' collision term (seed 20's middle and ring fingers overlap by 8 mm in the model)
+RULE_ALONE = NO_REOPEN.replace(data__hand_hides=True, collision=None)
 # the flexion levels without the rules that restrict them (a digit behind an object) and add
 # to them (the thumb's MCP and IP alone): the two tests that need one of these rules off have
 # no object near the thumb, so one compilation serves both
@@ -357,7 +363,9 @@ def test_a_hidden_digit_keeps_its_abduction_though_part_of_it_shows():
 def test_data_in_front_of_a_part_pulls_less_than_data_behind_it():
     """Skin 40 mm in front of a finger part (where nothing in the model is) may be something
     hiding it; bounded at ``occluded_robust`` it moves the hand ~3x less than when it costs as
-    much as the model lying in front of the data."""
+    much as the model lying in front of the data. (The skin is in the hand's mask here, which by
+    default says the finger is misplaced rather than hidden, ``data.hand_hides``; that rule and
+    the collision term, which seed 20's fingers touch, are set aside to measure this one.)"""
     worst = {"rule": [], "blind": []}
     for seed in (20, 21):
         truth = _pose(seed, spread=0.15)
@@ -371,7 +379,7 @@ def test_data_in_front_of_a_part_pulls_less_than_data_behind_it():
                                    np.asarray(parts.centre[0]), INTR)  # fmt: skip
             # the depth term alone (reopen off: a level may flex the finger towards that skin,
             # 40 mm closer, as if the finger curled towards the camera)
-            for name, cfg in (("rule", NO_REOPEN), ("blind", BLIND)):
+            for name, cfg in (("rule", RULE_ALONE), ("blind", BLIND)):
                 out = _refine(parts, parts, obs, SHAPE, LIMITS, INTR, cfg)
                 e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
                 worst[name].append(e.max())
@@ -440,6 +448,26 @@ def test_occluded_share_sees_an_object_not_the_hand_itself():
         assert vis[0] < 0.1 and vis[1:].max() > 0.5, vis  # the covered thumb is not seen
 
 
+def test_a_digit_behind_the_hands_own_pixels_is_misplaced_not_hidden():
+    """The model 25 mm behind the hand it was rendered from: the hand's own pixels lie in front
+    of every digit. They say the model is misplaced, so each digit counts as seen as much as
+    the model's own fingers let it be in place, and none as behind an object; with
+    ``hand_hides`` the hand's pixels hide them, as an object's do."""
+    truth = _pose(20, spread=0.15)
+    obs, parts = _observe(truth)
+    back = H.forward(dataclasses.replace(truth, wrist=truth.wrist + jnp.array([0.0, 0.0, 25.0])),
+                     SHAPE)  # fmt: skip
+    data = RF.sample_data(obs, INTR, 64)
+    share = {h: (np.asarray(RF.visible_share(back, SHAPE, data, INTR, 15.0, hand_hides=h)),
+                 np.asarray(RF.occluded_share(back, SHAPE, data, INTR, 15.0, hand_hides=h)))
+             for h in (False, True)}  # fmt: skip
+    own = np.asarray(RF.visible_share(parts, SHAPE, data, INTR, 15.0))  # the model's own occlusion
+    np.testing.assert_allclose(share[False][0], own, atol=0.15)
+    assert np.all(share[False][1] == 0.0), share
+    assert np.all(share[True][0] < 0.3) and np.all(share[True][1] > 0.7), share
+    assert not RF.RefineConfig().data.hand_hides
+
+
 def test_a_finger_folded_reopens_to_the_flexion_that_explains_it():
     """Data of a half-closed index finger (every flexion 0.6 rad), a start with it folded into
     the palm: straightening alone does not find it, the 0.6 rad level does."""
@@ -457,6 +485,28 @@ def test_a_finger_folded_reopens_to_the_flexion_that_explains_it():
         errs[levels] = e[5:9].mean()  # the index finger's keypoints
     assert 0.6 in CFG.starts.levels
     assert errs[CFG.starts.levels] < 3.0 and errs[(0.0,)] > 15.0, errs
+
+
+def test_a_finger_gone_sideways_and_back_returns_by_its_flexion_and_abduction_at_once():
+    """The little finger half closed in the data, a start with it bent back (MCP −40°) and
+    abducted 35° away from the ring finger: the flexion levels alone keep its abduction and the
+    abductions alone its flexion; ``StartSearch.abductions`` (on by default) tries both at once
+    and finds it."""
+    truth = _pose(9, spread=0.1)
+    free = H.free_angles(truth.angles)
+    truth = dataclasses.replace(truth, angles=H.angles_from_free(RF.open_angles(free, 4, 0.3)))
+    obs, parts_true = _observe(truth)
+    mcp_f, mcp_a = RF.DIGIT_FREE[4][:2]
+    gone = free.at[mcp_f].set(np.deg2rad(-40.0)).at[mcp_a].set(np.deg2rad(-35.0))
+    start = H.forward(dataclasses.replace(truth, angles=H.angles_from_free(gone)), SHAPE)
+    kp_true = np.asarray(H.keypoints(parts_true, SHAPE))
+    errs = {}
+    for abductions in (None, CFG.starts.abductions):  # the default: CFG's compilation
+        cfg = CFG.replace(starts__abductions=abductions)
+        out = _refine(start, start, obs, SHAPE, LIMITS, INTR, cfg)
+        e = np.linalg.norm(np.asarray(H.keypoints(out.parts, SHAPE)) - kp_true, axis=-1)
+        errs[abductions] = e[17:21].mean()  # the little finger's keypoints
+    assert errs[CFG.starts.abductions] < 3.0 and errs[None] > 10.0, errs
 
 
 def test_a_digit_behind_an_object_is_not_reopened():
@@ -545,11 +595,13 @@ def test_a_hidden_digit_touches_the_held_ball():
             kp = np.asarray(H.keypoints(out.parts, SHAPE))
             res[level, name] = (abs(np.linalg.norm(kp[4] - centre) - 20.0),
                                 np.linalg.norm(kp[4] - tip),
-                                np.linalg.norm(kp[5:] - kp_true[5:], axis=-1).max())  # fmt: skip
+                                np.linalg.norm(kp[5:9] - kp_true[5:9], axis=-1).max())  # fmt: skip
     assert res[0.3, "ball"][0] < 5.0 and res[0.3, "ball"][1] < 15.0, res
     assert res[0.3, "none"][0] > 50.0, res
     assert abs(res[0.0, "ball"][0] - res[0.0, "none"][0]) < 1.0, res  # out of reach: no pull
-    assert max(r[2] for r in res.values()) < 3.0, res  # the fingers stay where the data are
+    # the index finger stays where its data are (the others are moved apart a few mm by the
+    # collision term: seed 20's middle and ring fingers overlap in the model)
+    assert max(r[2] for r in res.values()) < 3.0, res
 
 
 def test_dip_coupling_residual_matches_numpy():
@@ -641,6 +693,63 @@ def test_thumb_twist_residual_matches_numpy():
     assert res["none"][-1] == 0.0
     with pytest.raises(ValueError):
         RF.ThumbTwistTerm(sigma=-0.1)
+
+
+def _point_segment(x, a, b):
+    """Distance (mm) from points x (K, 3) to the segment [a, b]: the clamped projection."""
+    d = b - a
+    t = np.clip((x - a) @ d / max(d @ d, 1e-12), 0.0, 1.0)
+    return np.linalg.norm(x - (a + t[:, None] * d), axis=1)
+
+
+def test_collision_residual_matches_numpy():
+    """The collision term is max(ρᵢ + ρⱼ − dᵢⱼ − slack, 0)/σ for every pair of neighbouring
+    fingers' links, dᵢⱼ the distance of their centre lines (a distal link's ends at its cap's
+    centre; NumPy: one line sampled every 0.05 mm, the other exact), appended after the
+    temporal terms (last here); the fingers crossed give overlaps, the library's hand shapes
+    none; off, the rest is unchanged."""
+    from jaxhand.detect.library import library_angles
+    from jaxhand.refine import priors
+
+    pose = _pose(3)
+    free = H.free_angles(pose.angles)
+    crossed = free.at[RF.DIGIT_FREE[1][1]].set(-0.5).at[RF.DIGIT_FREE[2][1]].set(0.4)
+    pose = dataclasses.replace(pose, angles=H.angles_from_free(crossed))
+    obs, parts = _observe(pose)
+    data = RF.sample_data(obs, INTR, CFG.data.n_points)
+    prior = RF.Prior.of(pose)
+    params = RF.params_from(pose, pose.palm_rotation)
+    off = CFG.replace(collision=None, thumb_twist=None, coupling=None, contact=None)
+    on = off.replace(collision=RF.CollisionTerm(sigma_mm=1.5, slack_mm=1.0))
+    r_off, r_on = (np.asarray(_residuals(params, pose.palm_rotation, data, prior, SHAPE,
+                                        LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
+    pairs = priors.COLLISION_PAIRS
+    assert len(pairs) == 27 and len(r_on) == len(r_off) + 27
+    np.testing.assert_allclose(r_on[:-27], r_off, rtol=1e-6)
+    centre, axis = np.asarray(parts.centre), np.asarray(parts.axis)
+    lengths, radii = np.asarray(SHAPE.lengths), np.asarray(SHAPE.radii)
+
+    def line(k):  # link k's centre line; distal links (3, 6, … 15) end at their cap's centre
+        cap = radii[k] if k % 3 == 0 else 0.0
+        return centre[k] - lengths[k] / 2 * axis[k], centre[k] + (lengths[k] / 2 - cap) * axis[k]
+
+    want = []
+    for i, j in pairs:
+        (a0, a1), (b0, b1) = line(i), line(j)
+        t = np.linspace(0.0, 1.0, int(np.linalg.norm(a1 - a0) / 0.05) + 2)[:, None]
+        d = _point_segment(a0 + t * (a1 - a0), b0, b1).min()
+        want.append(max(radii[i] + radii[j] - d - 1.0, 0.0) / 1.5)
+    np.testing.assert_allclose(r_on[-27:], want, atol=2e-3)
+    assert max(want) > 3.0  # the index crosses the middle finger
+    for angles in library_angles():
+        lib = dataclasses.replace(pose, angles=jnp.asarray(angles))
+        r = np.asarray(_residuals(RF.params_from(lib, pose.palm_rotation), pose.palm_rotation,
+                                  data, prior, SHAPE, LIMITS, INTR, on))  # fmt: skip
+        np.testing.assert_array_equal(r[-27:], 0.0)
+    with pytest.raises(ValueError):
+        RF.CollisionTerm(sigma_mm=0.0)
+    with pytest.raises(ValueError):
+        RF.CollisionTerm(slack_mm=-1.0)
 
 
 def test_a_straight_thumbs_twist_comes_from_the_calibration():

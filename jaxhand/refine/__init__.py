@@ -9,7 +9,8 @@ the best of several starts (``starts``) to a robust sum of squares (``objective`
 * data terms (``data_terms``): hand points to the model's surfaces, rendered against observed
   depth, the model's axes on the hand's silhouette — read from the frame by ``data``;
 * priors (``priors``): joint limits, the step from the previous frame, the thumb's twist
-  against the calibration's, the DIP–PIP coupling;
+  against the calibration's, the DIP–PIP coupling, neighbouring fingers not passing through
+  each other;
 * the held object (``contact``): a hidden digit of a hand holding a ball touches it and keeps
   its posture.
 
@@ -18,6 +19,7 @@ hand's shape is the tracker's and is not refined. What each rule was measured to
 docs/refine_history.md."""
 
 from jaxhand.refine.config import (
+    CollisionTerm,
     ContactTerm,
     ContourTerm,
     CouplingTerm,
@@ -48,6 +50,7 @@ from jaxhand.refine.solve import RefineOutput, refine
 
 __all__ = [
     "DIGIT_FREE",
+    "CollisionTerm",
     "ContactTerm",
     "ContourTerm",
     "CouplingTerm",

@@ -12,6 +12,7 @@ import numpy as np
 from jaxhand.settings import replace_nested
 
 __all__ = [
+    "CollisionTerm",
     "ContactTerm",
     "ContourTerm",
     "CouplingTerm",
@@ -43,12 +44,15 @@ def _share(owner: str, name: str, v: float) -> None:
 class DataConfig:
     """What the data terms read from the observation: ``n_points`` hand pixels sampled a frame
     (``seed`` fixes the draw), ``robust`` the data terms' bound c, and ``occluder_margin_mm`` how
-    far in front of a model point the scene must lie to hide it (None: nothing hides the hand)."""
+    far in front of a model point the scene must lie to hide it (None: nothing hides the hand);
+    ``hand_hides``: whether the hand's own pixels in front of a model digit count as hiding it
+    (``data.visible_share``; False: the digit is misplaced, not hidden, and is free to move)."""
 
     n_points: int = 384
     seed: int = 0
     robust: float = 3.0
     occluder_margin_mm: float | None = 15.0
+    hand_hides: bool = False
 
     def __post_init__(self) -> None:
         if self.n_points < 1:
@@ -149,6 +153,21 @@ class CouplingTerm:
 
 
 @dataclasses.dataclass(frozen=True)
+class CollisionTerm:
+    """Neighbouring digits do not pass through each other (``priors.collision``): each pair of
+    links of ``priors.COLLISION_PAIRS`` overlapping by more than ``slack_mm`` (soft tissue gives
+    a little where two fingers press together) costs the rest of the overlap over ``sigma_mm``."""
+
+    sigma_mm: float = 2.0
+    slack_mm: float = 2.0
+
+    def __post_init__(self) -> None:
+        _positive("CollisionTerm", sigma_mm=self.sigma_mm)
+        if self.slack_mm < 0:
+            raise ValueError(f"CollisionTerm.slack_mm must be ≥ 0, got {self.slack_mm}")
+
+
+@dataclasses.dataclass(frozen=True)
 class ThumbTwistTerm:
     """The thumb's CMC twist against the calibration's (``priors.thumb_twist``)."""
 
@@ -196,7 +215,8 @@ class StartSearch:
     previous pose (``from_previous``) or the previous pose moved by the motion model
     (``from_predicted``); then each digit from the other start (``digit_starts``); then each
     digit at each flexion of ``levels`` (``reopen``; not a digit whose occluded share exceeds
-    ``reopen_occluded``) and the thumb's MCP and IP alone (``thumb_distal``). ``shifts_mm``:
+    ``reopen_occluded``) and the thumb's MCP and IP alone (``thumb_distal``), and each finger
+    at each level and each MCP abduction of ``abductions`` (rad; None: none). ``shifts_mm``:
     the whole-pose start is also tried moved by ± each distance (mm) along each palm axis
     (None, the default: not moved; ``(20.0, 40.0)`` was measured in docs/refine_history.md)."""
 
@@ -207,6 +227,7 @@ class StartSearch:
     levels: tuple[float, ...] = (0.0, 0.3, 0.6, 0.9, 1.2)
     reopen_occluded: float | None = 0.5
     thumb_distal: bool = True
+    abductions: tuple[float, ...] | None = (-0.35, 0.0, 0.35)
     shifts_mm: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
@@ -231,6 +252,7 @@ class RefineConfig:
     limits: LimitsTerm = LimitsTerm()
     temporal: TemporalTerm = TemporalTerm()
     coupling: CouplingTerm | None = CouplingTerm()
+    collision: CollisionTerm | None = CollisionTerm()
     thumb_twist: ThumbTwistTerm | None = ThumbTwistTerm()
     contact: ContactTerm | None = ContactTerm()
     held: HeldPosture | None = HeldPosture()

@@ -69,7 +69,8 @@ def contact_prior(here: H.PartPoses, shape: H.HandShape, data: Data, ball, intr:
     the contact's digits)."""
     term = cfg.contact
     margin = 1e9 if cfg.data.occluder_margin_mm is None else cfg.data.occluder_margin_mm
-    hidden = visible_share(here, shape, data, intr, margin) < term.visible
+    seen = visible_share(here, shape, data, intr, margin, hand_hides=cfg.data.hand_hides)
+    hidden = seen < term.visible
     tips = H.keypoints(here, shape)[H.TIP_KEYPOINTS, :]
     target = opposed(tips, ball, term, here.rotation[0][:, 2])
     # near the ball, or (the thumb) opposite fingers that touch it: a hidden digit far from the

@@ -71,25 +71,35 @@ def bilinear(img, r, c):
 
 def _front_surface(parts: H.PartPoses, shape: H.HandShape, data: Data, intr: Intrinsics, step):
     """On a grid of every ``step``-th crop pixel: each part's rendered depth (16, G), the front
-    part and depth (G,), and the scene's depth there (G,)."""
+    part and depth (G,), and the scene's depth and the silhouette's distance (px) there (G,)."""
     S = data.scene.shape[0]
     g = jnp.arange(0, S, step)
     rows, cols = (a.ravel() for a in jnp.meshgrid(g, g, indexing="ij"))
     rays = pixel_rays_jax(cols + data.origin[0], rows + data.origin[1], intr)
     d = R.part_depths(rays[:, 0], rays[:, 1], parts, shape)  # (16, G)
-    return d, jnp.argmin(d, axis=0), jnp.min(d, axis=0), data.scene[rows, cols]
+    return (d, jnp.argmin(d, axis=0), jnp.min(d, axis=0), data.scene[rows, cols],
+            data.silhouette[rows, cols])  # fmt: skip
+
+
+def _in_front(scene, depth, margin_mm, silhouette, hand_hides):
+    """Where the scene shows something more than ``margin_mm`` in front of the model's depth:
+    only what is not the hand (``silhouette`` > 0: off the hand's pixels) unless
+    ``hand_hides``. The hand's own pixels in front of a model digit say the digit is misplaced
+    (the data show the hand where the model shows a gap), not hidden."""
+    front = (scene > 0) & (scene < depth - margin_mm)
+    return front if hand_hides else front & (silhouette > 0.5)
 
 
 def occluded_share(parts: H.PartPoses, shape: H.HandShape, data: Data, intr: Intrinsics,
-                   margin_mm: float, step: int = 4):  # fmt: skip
+                   margin_mm: float, step: int = 4, hand_hides: bool = False):  # fmt: skip
     """(5,) the share of each digit's visible model surface (the pixels, on a grid of every
     ``step``-th crop pixel, where the digit is the model's front surface) behind which the
-    scene shows something more than ``margin_mm`` in front of it: a digit hidden by what the
-    model does not contain (a held ball, the other hand), not by its own hand. 0 for a digit
-    the model does not show."""
-    _, front, depth, scene = _front_surface(parts, shape, data, intr, step)
+    scene shows something other than the hand more than ``margin_mm`` in front of it
+    (``_in_front``): a digit hidden by what the model does not contain (a held ball, the other
+    hand), not by its own hand. 0 for a digit the model does not show."""
+    _, front, depth, scene, sil = _front_surface(parts, shape, data, intr, step)
     shown = jnp.isfinite(depth) & (front > 0)
-    hidden = shown & (scene > 0) & (scene < depth - margin_mm)
+    hidden = shown & _in_front(scene, depth, margin_mm, sil, hand_hides)
     digit = (front - 1) // 3  # parts 1 + 3k … 3 + 3k are digit k
     n = jnp.stack([jnp.sum(shown & (digit == k)) for k in range(5)])
     h = jnp.stack([jnp.sum(hidden & (digit == k)) for k in range(5)])
@@ -97,13 +107,14 @@ def occluded_share(parts: H.PartPoses, shape: H.HandShape, data: Data, intr: Int
 
 
 def visible_share(parts: H.PartPoses, shape: H.HandShape, data: Data, intr: Intrinsics,
-                  margin_mm: float, step: int = 4):  # fmt: skip
+                  margin_mm: float, step: int = 4, hand_hides: bool = False):  # fmt: skip
     """(5,) the share of each digit's own silhouette (its three parts rendered alone, on a grid
     of every ``step``-th crop pixel) where it is the model's front surface and the scene shows
-    nothing more than ``margin_mm`` in front of it: how much of the digit the camera can see,
-    hidden neither by the rest of the hand nor by an object. 1 for a digit the grid misses."""
-    d, front, depth, scene = _front_surface(parts, shape, data, intr, step)
-    seen = jnp.isfinite(depth) & (front > 0) & ~((scene > 0) & (scene < depth - margin_mm))
+    nothing but the hand more than ``margin_mm`` in front of it (``_in_front``): how much of
+    the digit the camera can see, hidden neither by the rest of the model hand nor by an
+    object. 1 for a digit the grid misses."""
+    d, front, depth, scene, sil = _front_surface(parts, shape, data, intr, step)
+    seen = jnp.isfinite(depth) & (front > 0) & ~_in_front(scene, depth, margin_mm, sil, hand_hides)
     digit = (front - 1) // 3
     share = []
     for k in range(5):

@@ -15,14 +15,16 @@ __all__ = ["residuals"]
 
 def residuals(params, base_rotation, data, prior, shape, limits, intr, cfg):
     """The objective's residual vector at ``params`` (wrist, w, free angles): points, depth,
-    silhouette, limits, temporal (wrist, rotation, angles), then the contour, the thumb twist,
-    the DIP coupling and the contact, each where configured."""
+    silhouette, limits, temporal (wrist, rotation, angles), then the collision, the contour,
+    the thumb twist, the DIP coupling and the contact, each where configured."""
     pose = pose_of(params, base_rotation)
     model = Model(params, pose, H.forward(pose, shape))
     ctx = Context(base_rotation, data, prior, shape, limits, intr)
     r = [data_terms.points(model, ctx, cfg), data_terms.depth(model, ctx, cfg),
          data_terms.silhouette(model, ctx, cfg), priors.limits(model, ctx, cfg),
          *priors.temporal(model, ctx, cfg)]  # fmt: skip
+    if cfg.collision is not None:
+        r.append(priors.collision(model, ctx, cfg))
     if cfg.contour is not None:
         r.append(data_terms.contour(model, ctx, cfg))
     if cfg.thumb_twist is not None:

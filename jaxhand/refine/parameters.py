@@ -19,6 +19,7 @@ DIGIT_FREE = tuple(tuple(range(5)) if k == 0 else tuple(range(4 * k + 1, 4 * k +
 _FLEXIONS = ((0, 3, 4), (0, 2, 3))  # among a digit's free angles: the thumb's; a finger's
 PIP = np.array([DIGIT_FREE[k][2] for k in range(1, 5)])  # the fingers' PIP flexions
 DIP = np.array([DIGIT_FREE[k][3] for k in range(1, 5)])  # and their DIP flexions
+ABDUCTION = np.array([DIGIT_FREE[k][1] for k in range(1, 5)])  # the fingers' MCP abductions
 THUMB_TWIST = DIGIT_FREE[0][2]  # the thumb's CMC twist among the free angles
 THUMB_DISTAL = np.asarray(DIGIT_FREE[0][3:5])  # and its MCP and IP flexions
 DIGIT_OF_FREE = np.array([k for k in range(5) for _ in DIGIT_FREE[k]])

@@ -11,18 +11,35 @@
   thumb's base two degrees of freedom (Oikonomidis, Kyriazis & Argyros 2011), this makes the
   third soft;
 * ``coupling`` — a finger's DIP flexion against ⅔ of its PIP flexion: one tendon moves both
-  (Rijpkema & Girard 1991, Lee & Kunii 1995); the distal phalanx is short and often hidden."""
+  (Rijpkema & Girard 1991, Lee & Kunii 1995); the distal phalanx is short and often hidden;
+* ``collision`` — neighbouring digits' links do not pass through each other (capsule overlap,
+  as the collision correction tests it; hmodel's collision energy, Tkach et al. 2016). The data
+  terms alone let a finger lie across its neighbour's data or through it: each explains its
+  pixels as well either way round."""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
+from jaxhand import collision as C
 from jaxhand import rotations as rot
 from jaxhand.refine import parameters as P
 from jaxhand.refine.context import Context, Model
 from jaxhand.refine.robust import rho
 
-__all__ = ["coupling", "limits", "temporal", "thumb_twist"]
+__all__ = ["COLLISION_PAIRS", "collision", "coupling", "limits", "temporal", "thumb_twist"]
+
+
+def _digit_pairs(a: int, b: int) -> list[tuple[int, int]]:
+    links = lambda d: range(1 + 3 * d, 4 + 3 * d)  # noqa: E731 (a digit's three parts)
+    return [(i, j) for i in links(a) for j in links(b)]
+
+
+COLLISION_PAIRS = np.array(sum((_digit_pairs(d, d + 1) for d in range(1, 4)), []))
+"""(27, 2) the part pairs the collision term tests: every link of each finger against every link
+of its neighbour (index–middle, middle–ring, ring–little). Not the thumb: the fingers fold
+onto it in a fist and its links, cylinders round a bone, lie inside the index's there."""
 
 
 def limits(model: Model, ctx: Context, cfg):
@@ -56,3 +73,16 @@ def coupling(model: Model, ctx: Context, cfg):
     """(4,) each finger's DIP flexion from ``CouplingTerm.ratio`` × its PIP flexion."""
     a = model.params["angles"]
     return (a[P.DIP] - cfg.coupling.ratio * a[P.PIP]) / cfg.coupling.sigma
+
+
+def collision(model: Model, ctx: Context, cfg):
+    """(P,) each pair of ``COLLISION_PAIRS``: how far its two capsules overlap (the sum of their
+    radii less the distance of their centre lines) beyond ``CollisionTerm.slack_mm``, over
+    ``CollisionTerm.sigma_mm``; 0 for links apart."""
+    i, j = COLLISION_PAIRS[:, 0], COLLISION_PAIRS[:, 1]
+    parts, shape = model.parts, ctx.shape
+    p0, p1 = C.link_segments(parts.centre[i], parts.axis[i], i, shape)
+    q0, q1 = C.link_segments(parts.centre[j], parts.axis[j], j, shape)
+    overlap = shape.radii[i] + shape.radii[j] - C.segment_distance(p0, p1, q0, q1)
+    t = cfg.collision
+    return jnp.maximum(overlap - t.slack_mm, 0.0) / t.sigma_mm

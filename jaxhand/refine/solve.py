@@ -105,7 +105,8 @@ def refine(
         if search.reopen_occluded is not None and margin is not None:
             # a digit behind an object has nothing to open to: its pixels are the object's
             at = H.forward(pose_of(start, base), shape)
-            skip = occluded_share(at, shape, data, intr, margin) > search.reopen_occluded
+            hidden = occluded_share(at, shape, data, intr, margin, hand_hides=cfg.data.hand_hides)
+            skip = hidden > search.reopen_occluded
         start, best = starts.flexion_levels(cost, start, best, search, skip)
     sol = least_squares.solve(fn, start, args, cfg.steps)
     c = cost(sol.value)

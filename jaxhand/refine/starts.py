@@ -12,7 +12,9 @@ candidate kept only where it lowers the objective:
    right and one finger wrong, the previous pose the finger right and the hand a little off;
 3. each digit at each flexion level (``reopen``, ``levels``), except a digit mostly behind an
    object (its pixels are the object's, so any flexion would cost the data nothing); then the
-   thumb's MCP and IP alone (``thumb_distal``): in a fist the thumb closes there, its CMC still.
+   thumb's MCP and IP alone (``thumb_distal``): in a fist the thumb closes there, its CMC still;
+   then each finger at each level and each MCP abduction of ``abductions`` at once: a finger
+   that went sideways, bent back past its neighbour, is not brought back by either alone.
 
 Every function takes ``cost`` (params → objective) and returns the chosen start (and, for the
 digit steps, its cost)."""
@@ -23,7 +25,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhand.refine.parameters import DIGIT_FREE, THUMB_DISTAL, flexion_index, pose_of
+from jaxhand.refine.parameters import (
+    ABDUCTION,
+    DIGIT_FREE,
+    THUMB_DISTAL,
+    flexion_index,
+    pose_of,
+)
 
 __all__ = ["digit_swaps", "flexion_levels", "pick", "sequential", "shifted", "whole_pose"]
 
@@ -103,14 +111,23 @@ def digit_swaps(cost, start, best, alt_angles):
 
 def flexion_levels(cost, start, best, search, skip=None):
     """Step 3: each digit (but the ``skip`` ones, (5,) bool) at each of ``search.levels``, then,
-    with ``search.thumb_distal``, the thumb's MCP and IP alone at each level."""
+    with ``search.thumb_distal``, the thumb's MCP and IP alone at each level, then, with
+    ``search.abductions``, each finger at each level and each of those MCP abductions at once
+    (a finger that left its data sideways, onto or past its neighbour, comes back by both)."""
     digits = [d for _ in search.levels for d in range(5)]
     masks = [_mask(flexion_index(d)) for d in digits]
     levels = [lv for lv in search.levels for _ in range(5)]
+    targets = [np.full(21, lv, np.float32) for lv in levels]
     if search.thumb_distal:  # then the thumb's MCP and IP alone, its CMC kept
         digits += [0] * len(search.levels)
         masks += [_mask(THUMB_DISTAL)] * len(search.levels)
-        levels += list(search.levels)
-    targets = np.asarray(levels, np.float32)[:, None] * np.ones((1, 21), np.float32)
+        targets += [np.full(21, lv, np.float32) for lv in search.levels]
+    for lv in search.levels:
+        for ab in search.abductions or ():
+            for d in range(1, 5):
+                digits.append(d)
+                masks.append(_mask(np.append(flexion_index(d), ABDUCTION[d - 1])))
+                targets.append(np.full(21, lv, np.float32))
+                targets[-1][ABDUCTION[d - 1]] = ab
     allowed = jnp.ones(len(digits), bool) if skip is None else ~skip[np.asarray(digits)]
-    return sequential(cost, start, best, np.stack(masks), targets, allowed)
+    return sequential(cost, start, best, np.stack(masks), np.stack(targets), allowed)
