@@ -3,6 +3,7 @@ it recovers, over its two cost knobs (LM steps, sampled hand points).
 
     .venv/bin/python benchmarks/bench_refine.py            # steps 4/8/16 × points 128/256/384
     .venv/bin/python benchmarks/bench_refine.py --quick    # the default configuration only
+    .venv/bin/python benchmarks/bench_refine.py --quick --refine collision=None  # one rule off
 
 The frame is frame 1 of ``jaxhand synth abduction`` with its ground-truth hand mask (as
 bench_step.py). The start is the ground-truth-fitted pose perturbed (wrist 6 mm, palm 3°,
@@ -27,6 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from accuracy import refine_changes  # noqa: E402
 from bench_step import frame_inputs, timed  # noqa: E402
 
 from jaxhand import hand as H  # noqa: E402
@@ -39,7 +41,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument(
+        "--refine",
+        action="append",
+        metavar="KEY=VALUE",
+        help="change a refinement setting (RefineConfig.replace; repeatable)",
+    )
     args = ap.parse_args()
+    try:
+        changes = refine_changes(args.refine)
+    except ValueError as err:
+        ap.error(str(err))
     with tempfile.TemporaryDirectory() as tmp:
         intr, shape, parts, _, obs = frame_inputs(Path(tmp))
     limits = H.JointLimits.default()
@@ -53,7 +65,7 @@ def main() -> None:
     parts0 = H.forward(start, shape)
     kp_true = np.asarray(H.keypoints(parts, shape))
     err0 = np.linalg.norm(np.asarray(H.keypoints(parts0, shape)) - kp_true, axis=-1).mean()
-    default = RF.RefineConfig()
+    default = RF.RefineConfig().replace(**changes)
     grid = [(default.steps, default.data.n_points)]
     if not args.quick:
         grid = [(s, p) for s in (4, 8, 16) for p in (128, 256, 384)]
