@@ -59,6 +59,25 @@ def refine_changes(items) -> dict:
     return changes
 
 
+def add_refine_option(ap: argparse.ArgumentParser) -> None:
+    """``--refine KEY=VALUE`` (repeatable) on a benchmark's command line; read it with
+    :func:`parsed_refine`."""
+    ap.add_argument(
+        "--refine",
+        action="append",
+        metavar="KEY=VALUE",
+        help="change a refinement setting (RefineConfig.replace; repeatable)",
+    )
+
+
+def parsed_refine(ap: argparse.ArgumentParser, args) -> dict:
+    """``args.refine`` as :func:`refine_changes` reads it; a bad item is a usage error."""
+    try:
+        return refine_changes(args.refine)
+    except ValueError as err:
+        ap.error(str(err))
+
+
 def config_for(name: str, draw: int, hypotheses: tuple[int, int, int],
                calibration: str | None = None, refine: dict | None = None):  # fmt: skip
     """The tracker configuration of a draw: ``thesis`` (max-sum alone, ``TrackerConfig.thesis``)
@@ -184,7 +203,7 @@ def _finished(out: Path, frames: int | None) -> dict | None:
     return run if run.get("frames_done", 0) >= n > 0 and run.get("finished") else None
 
 
-def run_suite(args, hyp, frames) -> int:
+def run_suite(args, hyp, frames, refine: dict) -> int:
     """Free runs (draw 0, the chosen configuration) on every world of ``args.suite``
     (``benchmarks/suites.py``; ``--only`` a chunk of it), scored by ``suite_report``."""
     import numpy as np
@@ -203,10 +222,8 @@ def run_suite(args, hyp, frames) -> int:
         t0 = time.perf_counter()
         tracked = _finished(out, frames) is None
         if tracked:  # new, or interrupted: (re)start where it stopped
-            track_recording(rec, out, config=config_for(args.config, 0, hyp, args.calibration,
-                                                      refine_changes(args.refine)),
-                            resume=True,
-                            stop=frames, progress=False)  # fmt: skip
+            config = config_for(args.config, 0, hyp, args.calibration, refine)
+            track_recording(rec, out, config=config, resume=True, stop=frames, progress=False)
         if frames is None:
             report = evaluate_dirs(out, rec)
         else:  # score the frames tracked, not the rest as missing
@@ -234,12 +251,7 @@ def main(argv=None) -> int:
         default=None,
         help="the shape calibration's mode (default: the configuration's)",
     )
-    ap.add_argument(
-        "--refine",
-        action="append",
-        metavar="KEY=VALUE",
-        help="change a refinement setting (RefineConfig.replace; repeatable)",
-    )
+    add_refine_option(ap)
     ap.add_argument("--motions", default=",".join(MOTIONS))
     ap.add_argument("--subjects", default="0", help="synthetic subjects (jaxhand synth --seed)")
     ap.add_argument("--draws", default="0,1,2", help="draw seeds (module doc)")
@@ -255,10 +267,7 @@ def main(argv=None) -> int:
         help="where the suites' recordings are made (benchmarks/suites.py)",
     )
     args = ap.parse_args(argv)
-    try:
-        refine_changes(args.refine)
-    except ValueError as err:
-        ap.error(str(err))
+    refine = parsed_refine(ap, args)
 
     import numpy as np
 
@@ -278,7 +287,7 @@ def main(argv=None) -> int:
     if len(hyp) != 3:
         ap.error("--hypotheses wants D,T,P")
     if args.suite:
-        return run_suite(args, hyp, frames)
+        return run_suite(args, hyp, frames, refine)
     tag = config_tag(args, hyp)
     if frames is not None:
         tag += f"_{frames}f"
@@ -292,8 +301,7 @@ def main(argv=None) -> int:
                 run = _finished(out, frames)
                 tracked = run is None
                 if tracked:  # new, or interrupted: (re)start where it stopped
-                    cfg = config_for(args.config, draw, hyp, args.calibration,
-                                     refine_changes(args.refine))  # fmt: skip
+                    cfg = config_for(args.config, draw, hyp, args.calibration, refine)
                     run = track_recording(rec, out, config=cfg,
                                           resume=True, stop=frames, progress=False)  # fmt: skip
                 if frames is None:

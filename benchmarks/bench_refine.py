@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from accuracy import refine_changes  # noqa: E402
+from accuracy import add_refine_option, parsed_refine  # noqa: E402
 from bench_step import frame_inputs, timed  # noqa: E402
 
 from jaxhand import hand as H  # noqa: E402
@@ -41,17 +41,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument(
-        "--refine",
-        action="append",
-        metavar="KEY=VALUE",
-        help="change a refinement setting (RefineConfig.replace; repeatable)",
-    )
+    add_refine_option(ap)
     args = ap.parse_args()
-    try:
-        changes = refine_changes(args.refine)
-    except ValueError as err:
-        ap.error(str(err))
+    changes = parsed_refine(ap, args)
     with tempfile.TemporaryDirectory() as tmp:
         intr, shape, parts, _, obs = frame_inputs(Path(tmp))
     limits = H.JointLimits.default()

@@ -37,10 +37,11 @@ import numpy as np
 from accuracy import (
     MOTIONS,
     ROOT,
+    add_refine_option,
     config_for,
     config_tag,
+    parsed_refine,
     recording,
-    refine_changes,
 )
 
 
@@ -84,7 +85,7 @@ def from_truth(rec, config, first: int = 1, stop: int | None = None):
     return np.array(positions), np.array(kps), flags
 
 
-def run_suite(args, hyp) -> int:
+def run_suite(args, hyp, refine: dict) -> int:
     """Every world of ``args.suite`` one step from the truth (``--only`` a chunk of it), scored
     by ``suite_report`` like the free runs of ``accuracy.py --suite``."""
     import suite_report
@@ -106,9 +107,7 @@ def run_suite(args, hyp) -> int:
             with np.load(done) as z:
                 pos, kp, wall = z["positions"], z["keypoints"], None
         else:
-            pos, kp, _ = from_truth(
-                rec, config_for(args.config, 0, hyp, refine=refine_changes(args.refine)), 1, None
-            )
+            pos, kp, _ = from_truth(rec, config_for(args.config, 0, hyp, refine=refine), 1, None)
             wall = time.perf_counter() - t0
             np.savez(keep / f"{name}.tmp.npz", positions=pos, keypoints=kp)
             (keep / f"{name}.tmp.npz").replace(done)
@@ -128,12 +127,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy")
     ap.add_argument("--config", default="refine", choices=("refine", "thesis"))
-    ap.add_argument(
-        "--refine",
-        action="append",
-        metavar="KEY=VALUE",
-        help="change a refinement setting (RefineConfig.replace; repeatable)",
-    )
+    add_refine_option(ap)
     ap.add_argument("--motions", default=",".join(MOTIONS))
     ap.add_argument("--subject", type=int, default=0)
     ap.add_argument("--frames", default=None, metavar="A:B", help="frames A..B-1 from the truth")
@@ -142,10 +136,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help="with --suite: these names or seeds (a chunk)")
     ap.add_argument("--suite-out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     args = ap.parse_args(argv)
-    try:
-        refine_changes(args.refine)
-    except ValueError as err:
-        ap.error(str(err))
+    refine = parsed_refine(ap, args)
 
     from jaxhand import evaluate as E
     from jaxhand import hand as H
@@ -153,7 +144,7 @@ def main(argv=None) -> int:
 
     hyp = tuple(int(x) for x in args.hypotheses.split(","))
     if args.suite:
-        return run_suite(args, hyp)
+        return run_suite(args, hyp, refine)
     first, stop = 1, None
     if args.frames:
         a, b = args.frames.split(":")
@@ -170,7 +161,7 @@ def main(argv=None) -> int:
         rec = open_recording(recording(args.out, motion, args.subject))
         t0 = time.perf_counter()
         pos, kp, flags = from_truth(
-            rec, config_for(args.config, 0, hyp, refine=refine_changes(args.refine)), first, stop
+            rec, config_for(args.config, 0, hyp, refine=refine), first, stop
         )
         gt = rec.groundtruth_keypoints()[pos]
         grades = E.grade_frames(kp, gt)

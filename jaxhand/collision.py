@@ -53,6 +53,7 @@ __all__ = [
     "correction_pass",
     "crossings",
     "link_segments",
+    "pair_distance",
     "segment_distance",
     "struct_tables",
 ]
@@ -148,13 +149,21 @@ def link_segments(centre, axis, parts, shape: H.HandShape):
     return centre - half[..., None] * axis, centre + tip[..., None] * axis
 
 
+def pair_distance(parts: H.PartPoses, shape: H.HandShape, pairs) -> jax.Array:
+    """(K,) the distance (mm) between the centre lines of each pair of links ``pairs`` ((K, 2)
+    static part indices) in the 16 part poses ``parts``: the two overlap where it is below the
+    sum of their radii."""
+    i, j = np.asarray(pairs)[:, 0], np.asarray(pairs)[:, 1]
+    p0, p1 = link_segments(parts.centre[i], parts.axis[i], i, shape)
+    q0, q1 = link_segments(parts.centre[j], parts.axis[j], j, shape)
+    return segment_distance(p0, p1, q0, q1)
+
+
 def crossings(parts: H.PartPoses, shape: H.HandShape, config: CollisionConfig = CollisionConfig()):
     """(5,) True where the pairs of ``CHECK_PAIRS`` cross in the 16 part poses ``parts``."""
     i, j = CHECK_PAIRS[:, 0], CHECK_PAIRS[:, 1]
-    p0, p1 = link_segments(parts.centre[i], parts.axis[i], i, shape)
-    q0, q1 = link_segments(parts.centre[j], parts.axis[j], j, shape)
     limit = shape.radii[i] + shape.radii[j] + config.margin_mm
-    return segment_distance(p0, p1, q0, q1) < limit
+    return pair_distance(parts, shape, CHECK_PAIRS) < limit
 
 
 def struct_tables(hyps, shape: H.HandShape, config: CollisionConfig = CollisionConfig()):

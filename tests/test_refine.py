@@ -695,19 +695,14 @@ def test_thumb_twist_residual_matches_numpy():
         RF.ThumbTwistTerm(sigma=-0.1)
 
 
-def _point_segment(x, a, b):
-    """Distance (mm) from points x (K, 3) to the segment [a, b]: the clamped projection."""
-    d = b - a
-    t = np.clip((x - a) @ d / max(d @ d, 1e-12), 0.0, 1.0)
-    return np.linalg.norm(x - (a + t[:, None] * d), axis=1)
-
-
 def test_collision_residual_matches_numpy():
     """The collision term is max(ρᵢ + ρⱼ − dᵢⱼ − slack, 0)/σ for every pair of neighbouring
     fingers' links, dᵢⱼ the distance of their centre lines (a distal link's ends at its cap's
-    centre; NumPy: one line sampled every 0.05 mm, the other exact), appended after the
+    centre; NumPy: ``test_collision``'s segment distance), appended after the
     temporal terms (last here); the fingers crossed give overlaps, the library's hand shapes
     none; off, the rest is unchanged."""
+    from test_collision import ref_segment_distance
+
     from jaxhand.detect.library import library_angles
     from jaxhand.refine import priors
 
@@ -735,9 +730,7 @@ def test_collision_residual_matches_numpy():
 
     want = []
     for i, j in pairs:
-        (a0, a1), (b0, b1) = line(i), line(j)
-        t = np.linspace(0.0, 1.0, int(np.linalg.norm(a1 - a0) / 0.05) + 2)[:, None]
-        d = _point_segment(a0 + t * (a1 - a0), b0, b1).min()
+        d = ref_segment_distance(*line(i), *line(j))
         want.append(max(radii[i] + radii[j] - d - 1.0, 0.0) / 1.5)
     np.testing.assert_allclose(r_on[-27:], want, atol=2e-3)
     assert max(want) > 3.0  # the index crosses the middle finger

@@ -31,12 +31,9 @@ from jaxhand.refine.robust import rho
 __all__ = ["COLLISION_PAIRS", "collision", "coupling", "limits", "temporal", "thumb_twist"]
 
 
-def _digit_pairs(a: int, b: int) -> list[tuple[int, int]]:
-    links = lambda d: range(1 + 3 * d, 4 + 3 * d)  # noqa: E731 (a digit's three parts)
-    return [(i, j) for i in links(a) for j in links(b)]
-
-
-COLLISION_PAIRS = np.array(sum((_digit_pairs(d, d + 1) for d in range(1, 4)), []))
+COLLISION_PAIRS = np.array([(i, j) for d in range(1, 4)  # digit d's parts are 1 + 3d … 3 + 3d
+                            for i in range(1 + 3 * d, 4 + 3 * d)
+                            for j in range(4 + 3 * d, 7 + 3 * d)])  # fmt: skip
 """(27, 2) the part pairs the collision term tests: every link of each finger against every link
 of its neighbour (index–middle, middle–ring, ring–little). Not the thumb: the fingers fold
 onto it in a fist and its links, cylinders round a bone, lie inside the index's there."""
@@ -80,9 +77,7 @@ def collision(model: Model, ctx: Context, cfg):
     radii less the distance of their centre lines) beyond ``CollisionTerm.slack_mm``, over
     ``CollisionTerm.sigma_mm``; 0 for links apart."""
     i, j = COLLISION_PAIRS[:, 0], COLLISION_PAIRS[:, 1]
-    parts, shape = model.parts, ctx.shape
-    p0, p1 = C.link_segments(parts.centre[i], parts.axis[i], i, shape)
-    q0, q1 = C.link_segments(parts.centre[j], parts.axis[j], j, shape)
-    overlap = shape.radii[i] + shape.radii[j] - C.segment_distance(p0, p1, q0, q1)
+    shape = ctx.shape
+    overlap = shape.radii[i] + shape.radii[j] - C.pair_distance(model.parts, shape, COLLISION_PAIRS)
     t = cfg.collision
     return jnp.maximum(overlap - t.slack_mm, 0.0) / t.sigma_mm
