@@ -242,6 +242,8 @@ def run_suite(args, hyp, frames, refine: dict) -> int:
 
 
 def main(argv=None) -> int:
+    import suites
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy")
     ap.add_argument("--config", default="refine", choices=("refine", "thesis"))
@@ -258,7 +260,7 @@ def main(argv=None) -> int:
     ap.add_argument("--hypotheses", default="20,5,81", help="D,T,P (default: the thesis's)")
     ap.add_argument("--frames", type=int, default=None, help="track only the first FRAMES")
     ap.add_argument("--quick", action="store_true", help="20 frames at 7,3,9: a smoke run")
-    ap.add_argument("--suite", choices=("dev", "test"), help="the randomised worlds of a suite")
+    ap.add_argument("--suite", choices=tuple(suites.SEEDS), help="the randomised worlds of a suite")
     ap.add_argument("--only", default=None, help="with --suite: these names or seeds (a chunk)")
     ap.add_argument(
         "--suite-out",

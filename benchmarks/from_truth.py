@@ -124,6 +124,8 @@ def run_suite(args, hyp, refine: dict) -> int:
 
 
 def main(argv=None) -> int:
+    import suites
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "accuracy")
     ap.add_argument("--config", default="refine", choices=("refine", "thesis"))
@@ -132,7 +134,7 @@ def main(argv=None) -> int:
     ap.add_argument("--subject", type=int, default=0)
     ap.add_argument("--frames", default=None, metavar="A:B", help="frames A..B-1 from the truth")
     ap.add_argument("--hypotheses", default="20,5,81", help="D,T,P (default: the thesis's)")
-    ap.add_argument("--suite", choices=("dev", "test"), help="the randomised worlds of a suite")
+    ap.add_argument("--suite", choices=tuple(suites.SEEDS), help="the randomised worlds of a suite")
     ap.add_argument("--only", default=None, help="with --suite: these names or seeds (a chunk)")
     ap.add_argument("--suite-out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     args = ap.parse_args(argv)

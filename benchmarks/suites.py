@@ -1,7 +1,7 @@
 """The fixed suites of randomised synthetic recordings: ``dev`` to tune on, ``test`` to decide on.
 
     .venv/bin/python benchmarks/suites.py --write            # the manifests from the seeds
-    .venv/bin/python benchmarks/suites.py --make dev [--out DIR] [--verify]
+    .venv/bin/python benchmarks/suites.py --make dev [--out DIR] [--verify] [--only NAMES]
 
 Each suite is a list of ``jaxhand.synth.world.World`` seeds (dev and test disjoint) whose drawn
 factors are committed in ``benchmarks/suites/SUITE.json``, so every run measures the same
@@ -24,8 +24,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 MANIFESTS = ROOT / "benchmarks" / "suites"
-SEEDS = {"dev": range(1000, 1012), "test": range(2000, 2030)}
-"""World seeds of each suite: 12 to tune on, 30 held out."""
+SEEDS = {"dev": range(1000, 1012), "test": range(2000, 2030), "dev2": range(3000, 3050)}
+"""World seeds of each suite: 12 to tune on, 30 held out, and 50 more to tune on, made and run
+in chunks (``--only``) for the motions ``dev`` draws none of (precision grasp, reach)."""
 FACTORS = ("motion", "camera", "resolution", "sensor", "fps", "table", "sleeve", "surface",
            "hand_length", "palm_thickness", "elevation", "distance", "speed", "other_hand",
            "face_near")  # fmt: skip
@@ -107,12 +108,16 @@ def factor_value(world, factor: str):
     return getattr(world, factor)
 
 
-def write_manifests() -> None:
+def write_manifests(only_new: bool = False) -> None:
+    """Each suite's manifest from its seeds (``only_new``: only those not written yet, since a
+    float's last digit can differ between machines and would drop a stored hash)."""
     from jaxhand.synth.world import World
 
     MANIFESTS.mkdir(parents=True, exist_ok=True)
     for suite, seeds in SEEDS.items():
         path = MANIFESTS / f"{suite}.json"
+        if only_new and path.exists():
+            continue
         old = json.loads(path.read_text()) if path.exists() else {"recordings": []}
         hashes = {e["world"]["seed"]: e.get("sha256") for e in old["recordings"]}
         recs = []
@@ -135,17 +140,22 @@ def old_world(doc: dict, seed: int):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--write", action="store_true", help="write the manifests from the seeds")
+    ap.add_argument("--write-new", action="store_true", help="write the suites without one")
     ap.add_argument("--make", choices=tuple(SEEDS), help="synthesise a suite's recordings")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "suites")
     ap.add_argument("--verify", action="store_true", help="compare hashes with the manifest")
+    ap.add_argument("--only", default=None, help="with --make: these names or seeds")
     ap.add_argument("--record-hashes", action="store_true",
                     help="store the made recordings' hashes in the manifest")  # fmt: skip
     args = ap.parse_args(argv)
-    if args.write:
-        write_manifests()
+    if args.write or args.write_new:
+        write_manifests(only_new=args.write_new)
     if args.make:
         doc, bad = manifest(args.make), []
+        keep = {name(w) for w in selected(args.make, args.only)}
         for entry, world in zip(doc["recordings"], worlds(args.make), strict=True):
+            if name(world) not in keep:
+                continue
             t0 = time.perf_counter()
             digest = content_hash(recording(args.out, args.make, world))
             if args.record_hashes:
@@ -156,8 +166,9 @@ def main(argv=None) -> int:
         if args.record_hashes:
             (MANIFESTS / f"{args.make}.json").write_text(json.dumps(doc, indent=1) + "\n")
         if args.verify:
-            missing = [e["name"] for e in doc["recordings"] if not e.get("sha256")]
-            print(f"verify: {len(doc['recordings']) - len(bad) - len(missing)} identical, "
+            missing = [e["name"] for e in doc["recordings"] if e["name"] in keep
+                       and not e.get("sha256")]  # fmt: skip
+            print(f"verify: {len(keep) - len(bad) - len(missing)} identical, "
                   f"{len(bad)} differ {bad}, {len(missing)} without a stored hash")  # fmt: skip
             return 1 if bad else 0
     return 0
