@@ -273,7 +273,8 @@ def test_config_rejects_bad_values():
            dict(starts__reopen_occluded=1.5), dict(contact__visible=-0.1),
            dict(contact__sigma_mm=0.0), dict(contact__reach_mm=0.0), dict(coupling__ratio=1.5),
            dict(coupling__sigma=0.0), dict(held__sigma=0.0), dict(temporal__angle_robust=0.0),
-           dict(thumb_twist__sigma=-0.1), dict(starts__shifts_mm=(20.0, 0.0))]  # fmt: skip
+           dict(thumb_twist__sigma=-0.1), dict(starts__shifts_mm=(20.0, 0.0)),
+           dict(starts__turns=(0.0,))]  # fmt: skip
     for kwargs in bad:
         with pytest.raises(ValueError):
             RF.RefineConfig().replace(**kwargs)
@@ -715,7 +716,7 @@ def test_collision_residual_matches_numpy():
     prior = RF.Prior.of(pose)
     params = RF.params_from(pose, pose.palm_rotation)
     off = CFG.replace(collision=None, thumb_twist=None, coupling=None, contact=None)
-    on = off.replace(collision=RF.CollisionTerm(sigma_mm=1.5, slack_mm=1.0))
+    on = off.replace(collision=RF.CollisionTerm(sigma_mm=1.5, slack_mm=1.0, thumb_palm=False))
     r_off, r_on = (np.asarray(_residuals(params, pose.palm_rotation, data, prior, SHAPE,
                                         LIMITS, INTR, c)) for c in (off, on))  # fmt: skip
     pairs = priors.COLLISION_PAIRS
@@ -743,6 +744,50 @@ def test_collision_residual_matches_numpy():
         RF.CollisionTerm(sigma_mm=0.0)
     with pytest.raises(ValueError):
         RF.CollisionTerm(slack_mm=-1.0)
+
+
+def test_the_thumb_inside_the_palm_costs_as_numpy_says():
+    """``CollisionTerm.thumb_palm``: the thumb's proximal and distal links (their ends and
+    middles, NumPy here) at their radius inside the palm's truncated ellipsoid (the first-order
+    distance k₀(k₀ − 1)/k₁, k₀ = |q/a|, k₁ = |q/a²|, cut by the slab |q_x| ≤ L/2) cost
+    max(ρ + depth − slack, 0)/σ, after the 27 finger pairs; a thumb folded through the palm
+    (metacarpal across it, the rest back over the wrist) pays, an open thumb does not."""
+    from jaxhand.refine import priors
+
+    term = RF.CollisionTerm(sigma_mm=1.5, slack_mm=1.0, thumb_palm=True)
+    cfg = CFG.replace(thumb_twist=None, coupling=None, contact=None, collision=term)
+    pose = _pose(3)
+    free = H.free_angles(pose.angles)
+    thumb = np.asarray(RF.DIGIT_FREE[0])
+    through = free.at[thumb].set(np.deg2rad([75.0, 0.0, -106.0, 88.0, 11.0]))
+    free = free.at[thumb].set(np.deg2rad([10.0, 40.0, -60.0, 0.0, 0.0]))  # the library's "open"
+    obs, _ = _observe(pose)
+    data = RF.sample_data(obs, INTR, CFG.data.n_points)
+    prior = RF.Prior.of(pose)
+    lengths, radii = np.asarray(SHAPE.lengths), np.asarray(SHAPE.radii)
+    a = np.asarray(SHAPE.palm_axes)
+    got = {}
+    for name, angles in (("open", free), ("through", through)):
+        p = dataclasses.replace(pose, angles=H.angles_from_free(angles))
+        parts = H.forward(p, SHAPE)
+        r = np.asarray(_residuals(RF.params_from(p, p.palm_rotation), p.palm_rotation, data,
+                                  prior, SHAPE, LIMITS, INTR, cfg))[-6:]  # fmt: skip
+        centre, rotation = np.asarray(parts.centre), np.asarray(parts.rotation)
+        pts, rho = [], []
+        for k in priors.THUMB_IN_PALM:
+            cap = radii[k] if k % 3 == 0 else 0.0
+            e0 = centre[k] - lengths[k] / 2 * rotation[k][:, 0]
+            e1 = centre[k] + (lengths[k] / 2 - cap) * rotation[k][:, 0]
+            pts.append((e0, 0.5 * (e0 + e1), e1))
+            rho.append(radii[k])
+        pts = np.stack(pts, axis=1).reshape(6, 3)  # ends, then middles, then far ends
+        q = (pts - centre[0]) @ rotation[0]
+        k0, k1 = np.linalg.norm(q / a, axis=1), np.linalg.norm(q / a**2, axis=1)
+        sdf = np.maximum(k0 * (k0 - 1.0) / k1, np.abs(q[:, 0]) - lengths[0] / 2)
+        want = np.maximum(np.tile(rho, 3) - sdf - 1.0, 0.0) / 1.5
+        np.testing.assert_allclose(r, want, atol=2e-3)
+        got[name] = r
+    assert np.all(got["open"] == 0.0) and got["through"].max() > 3.0, got
 
 
 def test_a_straight_thumbs_twist_comes_from_the_calibration():
@@ -900,3 +945,60 @@ def test_the_forearm_stub_explains_the_forearm_points_and_no_hand_point():
     np.testing.assert_allclose(points_residuals(stub, no_fit), on, atol=1e-4)
     with pytest.raises(ValueError):
         RF.PointsTerm(forearm=0.0)
+
+
+def _params(angles=None, w=None):
+    return {
+        "wrist": jnp.zeros(3),
+        "w": jnp.zeros(3) if w is None else jnp.asarray(w, jnp.float32),
+        "angles": jnp.zeros(21) if angles is None else jnp.asarray(angles, jnp.float32),
+    }
+
+
+def test_the_four_fingers_move_together_where_no_one_of_them_alone_lowers_the_cost():
+    """A cost that only the four fingers at 0.6 rad together lower (each finger alone there
+    raises it, as when several fingers are wrong and each one's data is claimed by another):
+    ``StartSearch.fingers_together`` finds it, the digit-by-digit levels alone do not."""
+    from jaxhand.refine import starts
+    from jaxhand.refine.parameters import flexion_index
+
+    idx = jnp.asarray(np.stack([flexion_index(d) for d in range(1, 5)]))
+
+    def cost(p):
+        n = jnp.sum(jnp.all(jnp.abs(p["angles"][idx] - 0.6) < 1e-4, axis=1))
+        return jnp.where(n == 4, 1.0, 10.0 + n)
+
+    found = {}
+    for together in (False, True):
+        search = RF.StartSearch(fingers_together=together, abductions=None)
+        p, c = starts.flexion_levels(cost, _params(), None, search)
+        found[together] = (float(c), np.asarray(p["angles"])[np.asarray(idx)].ravel())
+    assert found[False][0] == 10.0 and np.all(found[False][1] == 0.0), found
+    assert found[True][0] == 1.0 and np.allclose(found[True][1], 0.6), found
+    skip = jnp.array([False, False, True, False, False])  # the middle finger behind an object
+    search = RF.StartSearch(fingers_together=True, abductions=None)
+    p, c = starts.flexion_levels(cost, _params(), None, search, skip)
+    assert float(c) == 10.0  # the fingers together would move it: not tried
+
+
+def test_a_start_is_turned_about_its_wrist_where_that_lowers_the_cost():
+    """``starts.turned``: a cost whose minimum is the palm turned 0.2 rad about its normal
+    from the start picks that turn among the ± turns of 0.1 and 0.2 rad, the wrist
+    and angles unchanged; a start at a cost's minimum is kept."""
+    from jaxhand.refine import starts
+
+    base = jnp.asarray(rot.exp_so3(jnp.array([0.3, -0.2, 0.5])))
+    start = _params(angles=jnp.linspace(0.0, 0.5, 21), w=[0.1, 0.0, -0.1])
+    R0 = base @ rot.exp_so3(start["w"])
+    target = rot.exp_so3(R0[:, 2] * -0.2) @ R0  # turned about the palm's normal
+
+    def cost(p):
+        R = base @ rot.exp_so3(p["w"])
+        return jnp.sum((R - target) ** 2)
+
+    out = starts.turned(cost, start, base, (0.1, 0.2))
+    np.testing.assert_allclose(np.asarray(base @ rot.exp_so3(out["w"])), target, atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(out["angles"]), np.asarray(start["angles"]))
+    np.testing.assert_array_equal(np.asarray(out["wrist"]), np.asarray(start["wrist"]))
+    kept = starts.turned(lambda p: jnp.sum(p["w"] ** 2), _params(), base, (0.2,))
+    np.testing.assert_array_equal(np.asarray(kept["w"]), np.zeros(3))

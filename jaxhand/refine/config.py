@@ -156,10 +156,13 @@ class CouplingTerm:
 class CollisionTerm:
     """Neighbouring digits do not pass through each other (``priors.collision``): each pair of
     links of ``priors.COLLISION_PAIRS`` overlapping by more than ``slack_mm`` (soft tissue gives
-    a little where two fingers press together) costs the rest of the overlap over ``sigma_mm``."""
+    a little where two fingers press together) costs the rest of the overlap over ``sigma_mm``;
+    with ``thumb_palm`` (off by default; docs/refine_history.md), likewise the thumb's proximal
+    and distal links inside the palm."""
 
     sigma_mm: float = 2.0
     slack_mm: float = 2.0
+    thumb_palm: bool = False
 
     def __post_init__(self) -> None:
         _positive("CollisionTerm", sigma_mm=self.sigma_mm)
@@ -213,12 +216,15 @@ class HeldPosture:
 class StartSearch:
     """Where the solve starts (``starts``): the max-sum result or, when lower in cost, the
     previous pose (``from_previous``) or the previous pose moved by the motion model
-    (``from_predicted``); then each digit from the other start (``digit_starts``); then each
-    digit at each flexion of ``levels`` (``reopen``; not a digit whose occluded share exceeds
-    ``reopen_occluded``) and the thumb's MCP and IP alone (``thumb_distal``), and each finger
-    at each level and each MCP abduction of ``abductions`` (rad; None: none). ``shifts_mm``:
-    the whole-pose start is also tried moved by ± each distance (mm) along each palm axis
-    (None, the default: not moved; ``(20.0, 40.0)`` was measured in docs/refine_history.md)."""
+    (``from_predicted``); that start turned about its wrist by ± each of ``turns`` (rad)
+    about its palm's normal (None: not turned); then each digit from the other start
+    (``digit_starts``); then the four fingers together at each flexion of
+    ``levels`` (``fingers_together``) and each digit at each (``reopen``; not a digit whose
+    occluded share exceeds ``reopen_occluded``), the thumb's MCP and IP alone
+    (``thumb_distal``), and each finger at each level and each MCP abduction of
+    ``abductions`` (rad; None: none). ``shifts_mm``: the whole-pose start is also tried moved
+    by ± each distance (mm) along each palm axis. ``shifts_mm``, ``turns`` and
+    ``fingers_together`` are off by default (measured in docs/refine_history.md)."""
 
     from_previous: bool = True
     from_predicted: bool = True
@@ -227,14 +233,18 @@ class StartSearch:
     levels: tuple[float, ...] = (0.0, 0.3, 0.6, 0.9, 1.2)
     reopen_occluded: float | None = 0.5
     thumb_distal: bool = True
+    fingers_together: bool = False
     abductions: tuple[float, ...] | None = (-0.35, 0.0, 0.35)
     shifts_mm: tuple[float, ...] | None = None
+    turns: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.reopen_occluded is not None:
             _share("StartSearch", "reopen_occluded", self.reopen_occluded)
         if self.shifts_mm is not None and not all(d > 0 for d in self.shifts_mm):
             raise ValueError(f"StartSearch.shifts_mm must be positive, got {self.shifts_mm}")
+        if self.turns is not None and not all(a > 0 for a in self.turns):
+            raise ValueError(f"StartSearch.turns must be positive, got {self.turns}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -26,9 +26,18 @@ from jaxhand import collision as C
 from jaxhand import rotations as rot
 from jaxhand.refine import parameters as P
 from jaxhand.refine.context import Context, Model
+from jaxhand.refine.geometry import part_distance
 from jaxhand.refine.robust import rho
 
-__all__ = ["COLLISION_PAIRS", "collision", "coupling", "limits", "temporal", "thumb_twist"]
+__all__ = [
+    "COLLISION_PAIRS",
+    "THUMB_IN_PALM",
+    "collision",
+    "coupling",
+    "limits",
+    "temporal",
+    "thumb_twist",
+]
 
 
 COLLISION_PAIRS = np.array([(i, j) for d in range(1, 4)  # digit d's parts are 1 + 3d … 3 + 3d
@@ -72,12 +81,28 @@ def coupling(model: Model, ctx: Context, cfg):
     return (a[P.DIP] - cfg.coupling.ratio * a[P.PIP]) / cfg.coupling.sigma
 
 
+THUMB_IN_PALM = np.array([2, 3])
+"""The thumb's proximal and distal links, which the ``thumb_palm`` collision keeps out of the
+palm (its metacarpal starts inside the thenar)."""
+
+
 def collision(model: Model, ctx: Context, cfg):
     """(P,) each pair of ``COLLISION_PAIRS``: how far its two capsules overlap (the sum of their
     radii less the distance of their centre lines) beyond ``CollisionTerm.slack_mm``, over
-    ``CollisionTerm.sigma_mm``; 0 for links apart."""
+    ``CollisionTerm.sigma_mm``; 0 for links apart. With ``CollisionTerm.thumb_palm`` then (6,):
+    how far the thumb's proximal and distal links (their ends and middles, at their radius)
+    lie inside the palm, likewise: a thumb folded through the palm onto the forearm's data
+    explains those points as well as the forearm does."""
     i, j = COLLISION_PAIRS[:, 0], COLLISION_PAIRS[:, 1]
     shape = ctx.shape
     overlap = shape.radii[i] + shape.radii[j] - C.pair_distance(model.parts, shape, COLLISION_PAIRS)
     t = cfg.collision
-    return jnp.maximum(overlap - t.slack_mm, 0.0) / t.sigma_mm
+    r = [overlap]
+    if t.thumb_palm:
+        parts = model.parts
+        p0, p1 = C.link_segments(parts.centre[THUMB_IN_PALM], parts.axis[THUMB_IN_PALM],
+                                 THUMB_IN_PALM, shape)  # fmt: skip
+        pts = jnp.concatenate([p0, 0.5 * (p0 + p1), p1])  # (6, 3)
+        inside = -part_distance(pts, parts, shape)[:, 0]  # mm inside the palm's surface
+        r.append(jnp.tile(shape.radii[THUMB_IN_PALM], 3) + inside)
+    return jnp.maximum(jnp.concatenate(r) - t.slack_mm, 0.0) / t.sigma_mm

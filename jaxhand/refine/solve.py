@@ -96,6 +96,8 @@ def refine(
         start, use_prev = starts.whole_pose(cost, start, c0, other, move)
     if search.shifts_mm:  # then that start moved along its palm's axes, where it slid
         start = starts.shifted(cost, start, base, search.shifts_mm)
+    if search.turns:  # then that start turned about its wrist, where the wrist turned fast
+        start = starts.turned(cost, start, base, search.turns)
     if search.from_previous and search.digit_starts:  # each digit from the better start
         alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
         start, best = starts.digit_swaps(cost, start, best, alt)

@@ -7,10 +7,13 @@ candidate kept only where it lowers the objective:
    moved by the motion model (``from_previous``, ``from_predicted``);
    then, with ``StartSearch.shifts_mm`` (off by default), that start moved as a whole along
    the palm's axes (``shifted``): a hand that slid along its forearm, or off its data, gets
-   no gradient from the robust terms towards the data it left;
+   no gradient from the robust terms towards the data it left; and, with ``StartSearch.turns``,
+   that start turned about its wrist about the palm's normal (``turned``): a wrist that turned
+   faster than the motion model follows leaves each finger on its neighbour's data;
 2. each digit's angles from the start not chosen (``digit_starts``): max-sum often gets the hand
    right and one finger wrong, the previous pose the finger right and the hand a little off;
-3. each digit at each flexion level (``reopen``, ``levels``), except a digit mostly behind an
+3. the four fingers at each flexion level at once (``fingers_together``), then each digit at
+   each flexion level (``reopen``, ``levels``), except a digit mostly behind an
    object (its pixels are the object's, so any flexion would cost the data nothing); then the
    thumb's MCP and IP alone (``thumb_distal``): in a fist the thumb closes there, its CMC still;
    then each finger at each level and each MCP abduction of ``abductions`` at once: a finger
@@ -25,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxhand import rotations as rot
 from jaxhand.refine.parameters import (
     ABDUCTION,
     DIGIT_FREE,
@@ -33,7 +37,8 @@ from jaxhand.refine.parameters import (
     pose_of,
 )
 
-__all__ = ["digit_swaps", "flexion_levels", "pick", "sequential", "shifted", "whole_pose"]
+__all__ = ["digit_swaps", "flexion_levels", "pick", "sequential", "shifted", "turned",
+           "whole_pose"]  # fmt: skip
 
 
 def pick(m, a, b):
@@ -102,6 +107,28 @@ def shifted(cost, start, base, distances):
     return pick(costs[i] < cost(start), start, best)
 
 
+def turned(cost, start, base, angles):
+    """Step 1, then: ``start`` turned about its wrist by ± each of ``angles`` (rad) about its
+    palm's normal (the wrist's deviation: the turn that moves each finger towards its
+    neighbour's place), the lowest in cost of those turns where it is lower than ``start``'s.
+    A wrist that turned faster than the motion model follows leaves the fingers each on its
+    neighbour's data, a basin the solve does not leave. One batch (``vmap``): 2 × len(angles)
+    candidates."""
+    R = pose_of(start, base).palm_rotation
+    turns = np.array([a * sign for a in angles for sign in (1.0, -1.0)], np.float32)
+    axes = jnp.asarray(turns)[:, None] * R[:, 2]  # (K, 3) rotation vectors, camera frame
+
+    def one(t):
+        return rot.log_so3(base.T @ rot.exp_so3(t) @ R)
+
+    cands = jax.tree.map(lambda x: jnp.broadcast_to(x, (len(turns),) + x.shape), start)
+    cands = dict(cands, w=jax.vmap(one)(axes))
+    costs = jax.vmap(cost)(cands)
+    i = jnp.argmin(costs)
+    best = jax.tree.map(lambda x: x[i], cands)
+    return pick(costs[i] < cost(start), start, best)
+
+
 def digit_swaps(cost, start, best, alt_angles):
     """Step 2: each digit's angles from ``alt_angles`` (21,) where that lowers the cost."""
     masks = np.stack([_mask(DIGIT_FREE[d]) for d in range(5)])
@@ -109,15 +136,27 @@ def digit_swaps(cost, start, best, alt_angles):
     return sequential(cost, start, best, masks, targets, np.ones(5, bool))
 
 
+_FINGERS = 5
+"""The digit index, in ``flexion_levels``, of a candidate that moves the four fingers at once."""
+
+
 def flexion_levels(cost, start, best, search, skip=None):
-    """Step 3: each digit (but the ``skip`` ones, (5,) bool) at each of ``search.levels``, then,
+    """Step 3: with ``search.fingers_together``, the four fingers at each of ``search.levels`` at
+    once (when several fingers are wrong, the data each would return to is claimed by another,
+    and no one of them alone lowers the cost); each digit (but the ``skip`` ones, (5,) bool;
+    the fingers together only where none is skipped) at each of ``search.levels``, then,
     with ``search.thumb_distal``, the thumb's MCP and IP alone at each level, then, with
     ``search.abductions``, each finger at each level and each of those MCP abductions at once
     (a finger that left its data sideways, onto or past its neighbour, comes back by both)."""
-    digits = [d for _ in search.levels for d in range(5)]
-    masks = [_mask(flexion_index(d)) for d in digits]
-    levels = [lv for lv in search.levels for _ in range(5)]
-    targets = [np.full(21, lv, np.float32) for lv in levels]
+    digits, masks, targets = [], [], []
+    if search.fingers_together:  # first the four fingers at each level at once (a grasp's shape)
+        together = _mask(np.concatenate([flexion_index(d) for d in range(1, 5)]))
+        digits += [_FINGERS] * len(search.levels)
+        masks += [together] * len(search.levels)
+        targets += [np.full(21, lv, np.float32) for lv in search.levels]
+    digits += [d for _ in search.levels for d in range(5)]
+    masks += [_mask(flexion_index(d)) for _ in search.levels for d in range(5)]
+    targets += [np.full(21, lv, np.float32) for lv in search.levels for _ in range(5)]
     if search.thumb_distal:  # then the thumb's MCP and IP alone, its CMC kept
         digits += [0] * len(search.levels)
         masks += [_mask(THUMB_DISTAL)] * len(search.levels)
@@ -129,5 +168,9 @@ def flexion_levels(cost, start, best, search, skip=None):
                 masks.append(_mask(np.append(flexion_index(d), ABDUCTION[d - 1])))
                 targets.append(np.full(21, lv, np.float32))
                 targets[-1][ABDUCTION[d - 1]] = ab
-    allowed = jnp.ones(len(digits), bool) if skip is None else ~skip[np.asarray(digits)]
+    if skip is None:
+        allowed = jnp.ones(len(digits), bool)
+    else:  # a candidate that moves a skipped digit is not tried
+        skip_any = jnp.append(skip, jnp.any(skip[1:]))  # index _FINGERS: any finger skipped
+        allowed = ~skip_any[np.asarray(digits)]
     return sequential(cost, start, best, np.stack(masks), np.stack(targets), allowed)
