@@ -696,6 +696,13 @@ def test_thumb_twist_residual_matches_numpy():
         RF.ThumbTwistTerm(sigma=-0.1)
 
 
+def _np_centre_line(centre, axis, lengths, radii, k):
+    """NumPy: link k's centre line (its two ends); distal links (3, 6, … 15) end at their cap's
+    centre."""
+    cap = radii[k] if k % 3 == 0 else 0.0
+    return centre[k] - lengths[k] / 2 * axis[k], centre[k] + (lengths[k] / 2 - cap) * axis[k]
+
+
 def test_collision_residual_matches_numpy():
     """The collision term is max(ρᵢ + ρⱼ − dᵢⱼ − slack, 0)/σ for every pair of neighbouring
     fingers' links, dᵢⱼ the distance of their centre lines (a distal link's ends at its cap's
@@ -725,9 +732,8 @@ def test_collision_residual_matches_numpy():
     centre, axis = np.asarray(parts.centre), np.asarray(parts.axis)
     lengths, radii = np.asarray(SHAPE.lengths), np.asarray(SHAPE.radii)
 
-    def line(k):  # link k's centre line; distal links (3, 6, … 15) end at their cap's centre
-        cap = radii[k] if k % 3 == 0 else 0.0
-        return centre[k] - lengths[k] / 2 * axis[k], centre[k] + (lengths[k] / 2 - cap) * axis[k]
+    def line(k):
+        return _np_centre_line(centre, axis, lengths, radii, k)
 
     want = []
     for i, j in pairs:
@@ -773,14 +779,12 @@ def test_the_thumb_inside_the_palm_costs_as_numpy_says():
         r = np.asarray(_residuals(RF.params_from(p, p.palm_rotation), p.palm_rotation, data,
                                   prior, SHAPE, LIMITS, INTR, cfg))[-6:]  # fmt: skip
         centre, rotation = np.asarray(parts.centre), np.asarray(parts.rotation)
-        pts, rho = [], []
+        pts = []
         for k in priors.THUMB_IN_PALM:
-            cap = radii[k] if k % 3 == 0 else 0.0
-            e0 = centre[k] - lengths[k] / 2 * rotation[k][:, 0]
-            e1 = centre[k] + (lengths[k] / 2 - cap) * rotation[k][:, 0]
+            e0, e1 = _np_centre_line(centre, rotation[:, :, 0], lengths, radii, k)
             pts.append((e0, 0.5 * (e0 + e1), e1))
-            rho.append(radii[k])
         pts = np.stack(pts, axis=1).reshape(6, 3)  # ends, then middles, then far ends
+        rho = radii[priors.THUMB_IN_PALM]
         q = (pts - centre[0]) @ rotation[0]
         k0, k1 = np.linalg.norm(q / a, axis=1), np.linalg.norm(q / a**2, axis=1)
         sdf = np.maximum(k0 * (k0 - 1.0) / k1, np.abs(q[:, 0]) - lengths[0] / 2)

@@ -10,7 +10,8 @@ import numpy as np
 from jaxhand import hand as H
 from jaxhand import render as R
 
-__all__ = ["axis_samples", "contour_samples", "forearm_distance", "model_depth", "part_distance"]
+__all__ = ["axis_samples", "contour_samples", "forearm_distance", "model_depth", "palm_distance",
+           "part_distance"]  # fmt: skip
 
 TINY = 1e-6
 AXIS_SAMPLES = (-0.35, 0.0, 0.35)  # along each finger part's axis, fractions of its length
@@ -49,6 +50,13 @@ def _palm_sdf(q, axes, half):
     k1 = norm(*(q[..., i] / (axes[i] * axes[i]) for i in range(3)))
     ell = k0 * (k0 - 1.0) / k1
     return jnp.maximum(ell, jnp.abs(q[..., 0]) - half)
+
+
+def palm_distance(points, parts: H.PartPoses, shape: H.HandShape):
+    """(P,) signed distance (mm) of points (P, 3) to the palm's surface (negative inside), as
+    :func:`part_distance`'s palm column."""
+    q = (points - parts.centre[0]) @ parts.rotation[0]
+    return _palm_sdf(q, shape.palm_axes, shape.lengths[0] / 2)
 
 
 def part_distance(points, parts: H.PartPoses, shape: H.HandShape):

@@ -26,7 +26,7 @@ from jaxhand import collision as C
 from jaxhand import rotations as rot
 from jaxhand.refine import parameters as P
 from jaxhand.refine.context import Context, Model
-from jaxhand.refine.geometry import part_distance
+from jaxhand.refine.geometry import palm_distance
 from jaxhand.refine.robust import rho
 
 __all__ = [
@@ -103,6 +103,6 @@ def collision(model: Model, ctx: Context, cfg):
         p0, p1 = C.link_segments(parts.centre[THUMB_IN_PALM], parts.axis[THUMB_IN_PALM],
                                  THUMB_IN_PALM, shape)  # fmt: skip
         pts = jnp.concatenate([p0, 0.5 * (p0 + p1), p1])  # (6, 3)
-        inside = -part_distance(pts, parts, shape)[:, 0]  # mm inside the palm's surface
+        inside = -palm_distance(pts, parts, shape)  # mm inside the palm's surface
         r.append(jnp.tile(shape.radii[THUMB_IN_PALM], 3) + inside)
     return jnp.maximum(jnp.concatenate(r) - t.slack_mm, 0.0) / t.sigma_mm

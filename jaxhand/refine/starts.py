@@ -99,8 +99,15 @@ def shifted(cost, start, base, distances):
     R = pose_of(start, base).palm_rotation
     steps = np.concatenate([np.eye(3) * d * sign for d in distances for sign in (1.0, -1.0)])
     moves = jnp.asarray(steps, jnp.float32) @ R.T  # (K, 3) in the camera frame
-    cands = jax.tree.map(lambda x: jnp.broadcast_to(x, (len(steps),) + x.shape), start)
-    cands = dict(cands, wrist=start["wrist"] + moves)
+    return _lowest(cost, start, wrist=start["wrist"] + moves)
+
+
+def _lowest(cost, start, **batched):
+    """Of ``start`` with its entries ``batched`` (each (K, …)) replaced, the lowest in cost,
+    where it is lower than ``start``'s; else ``start``. One batch (``vmap``)."""
+    k = len(next(iter(batched.values())))
+    cands = jax.tree.map(lambda x: jnp.broadcast_to(x, (k,) + x.shape), start)
+    cands = dict(cands, **batched)
     costs = jax.vmap(cost)(cands)
     i = jnp.argmin(costs)
     best = jax.tree.map(lambda x: x[i], cands)
@@ -121,12 +128,7 @@ def turned(cost, start, base, angles):
     def one(t):
         return rot.log_so3(base.T @ rot.exp_so3(t) @ R)
 
-    cands = jax.tree.map(lambda x: jnp.broadcast_to(x, (len(turns),) + x.shape), start)
-    cands = dict(cands, w=jax.vmap(one)(axes))
-    costs = jax.vmap(cost)(cands)
-    i = jnp.argmin(costs)
-    best = jax.tree.map(lambda x: x[i], cands)
-    return pick(costs[i] < cost(start), start, best)
+    return _lowest(cost, start, w=jax.vmap(one)(axes))
 
 
 def digit_swaps(cost, start, best, alt_angles):
