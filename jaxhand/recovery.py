@@ -7,7 +7,9 @@
         each rejected try (up to ``max_retry_every``; reset by an accepted one): a long loss
         costs a detection now and then, not every frame
         ─► the detector on the frame (``jaxhand.detect``,
-        the subject's shape, the motion of the last frames as the cue to the moving hand)
+        the subject's shape, the motion of the last frames as the cue to the moving hand; the
+        candidates within ``near_mm`` of the last well-fitting palm tried first, nearest
+        first, whatever they move: a swinging arm moves more than the hand at its end)
         ─► of its detections the one of lowest score + (distance of its palm from the last
         well-fitting palm, at first the start's) / ``near_mm`` (a hand does not jump across
         the scene while lost; the other hand, the forearm or the head may fit a hand model as

@@ -408,13 +408,15 @@ class Tracker:
         return new_state, result
 
     def _redetect(self, frame):
-        """The detector on ``frame`` with the subject's shape and the recent frames' motion
-        (``jaxhand.detect.detections``): its detections."""
+        """The detector on ``frame`` with the subject's shape, the recent frames' motion and
+        where the hand was last seen well (``jaxhand.detect.detections``): its detections."""
         from jaxhand.detect import detections
 
+        last = self.monitor.last_good_palm
+        near = None if last is None else (last, self.config.recovery.near_mm)
         return detections(frame, self.intrinsics, shape=self.shape, limits=self.limits,
                       config=self.config.detect, segment=self.config.segment,
-                      motion=self.monitor.motion())  # fmt: skip
+                      motion=self.monitor.motion(), near=near)  # fmt: skip
 
     def _track_frame(self, state: HandState, frame, position: int | None):
         """:meth:`step` without the loss monitor: segmentation, device step, quality."""

@@ -15,12 +15,14 @@ from jaxhand import hand as H
 from jaxhand.camera import KINECT_V1, backproject
 from jaxhand.detect import detect, hand_candidates
 from jaxhand.detect.candidates import (
+    Candidate,
     geodesic_distance,
     motion_candidate,
     motion_map,
     motion_near,
     workspace_depth,
 )
+from jaxhand.detect.detector import order_candidates
 from jaxhand.detect.library import LIBRARY, library_angles
 from jaxhand.detect.palm import palm_axes, palm_frames
 from jaxhand.io import open_recording
@@ -165,3 +167,20 @@ def test_the_motion_candidate_is_where_the_workspace_moves():
     centre = backproject(cols, rows, depth[rows, cols], intr).mean(axis=0)
     assert cand is not None and np.linalg.norm(cand.palm - centre) < 15.0, (cand, centre)
     assert motion_candidate(np.zeros_like(depth), workspace, intr) is None
+
+
+def test_near_the_last_seen_hand_a_candidate_is_tried_first_whatever_it_moves():
+    """``order_candidates``: by motion alone, the swinging arm is tried and the hand at its end,
+    moving a tenth as much, is dropped; with the place the hand was last seen, the hand comes
+    first and the arm after it; a still wall far away is dropped either way."""
+
+    def cand(x):
+        p = np.array([x, 0.0, 700.0])
+        return Candidate(tip=p, palm=p, surface=1, geodesic_mm=200.0)
+
+    hand, arm, wall = cand(0.0), cand(-250.0), cand(400.0)
+    moves = np.array([6.0, 60.0, 0.0])
+    assert order_candidates([hand, arm, wall], moves, 0.25) == [arm]
+    near = (np.array([30.0, 0.0, 690.0]), 200.0)
+    assert order_candidates([hand, arm, wall], moves, 0.25, near) == [hand, arm]
+    assert order_candidates([arm, hand, wall], None, 0.25, near) == [hand, arm, wall]

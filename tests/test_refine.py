@@ -274,7 +274,7 @@ def test_config_rejects_bad_values():
            dict(contact__sigma_mm=0.0), dict(contact__reach_mm=0.0), dict(coupling__ratio=1.5),
            dict(coupling__sigma=0.0), dict(held__sigma=0.0), dict(temporal__angle_robust=0.0),
            dict(thumb_twist__sigma=-0.1), dict(starts__shifts_mm=(20.0, 0.0)),
-           dict(starts__turns=(0.0,))]  # fmt: skip
+           dict(starts__turns=(0.0,)), dict(starts__margin=-1.0)]  # fmt: skip
     for kwargs in bad:
         with pytest.raises(ValueError):
             RF.RefineConfig().replace(**kwargs)
@@ -983,6 +983,29 @@ def test_the_four_fingers_move_together_where_no_one_of_them_alone_lowers_the_co
     search = RF.StartSearch(fingers_together=True, abductions=None)
     p, c = starts.flexion_levels(cost, _params(), None, search, skip)
     assert float(c) == 10.0  # the fingers together would move it: not tried
+
+
+def test_a_digit_candidate_is_kept_only_where_it_lowers_the_cost_by_more_than_the_margin():
+    """``StartSearch.margin``: the index finger at 0.6 rad lowers the cost by 2, the middle
+    finger at 0.9 by 20; with a margin of 5 only the middle finger's candidate is kept, with
+    none both are."""
+    from jaxhand.refine import starts
+    from jaxhand.refine.parameters import flexion_index
+
+    index, middle = (jnp.asarray(flexion_index(d)) for d in (1, 2))
+
+    def cost(p):
+        a = p["angles"]
+        at = lambda idx, lv: jnp.all(jnp.abs(a[idx] - lv) < 1e-4)  # noqa: E731
+        return 100.0 - 2.0 * at(index, 0.6) - 20.0 * at(middle, 0.9)
+
+    for margin, want in ((0.0, 78.0), (5.0, 80.0)):
+        search = RF.StartSearch(abductions=None, thumb_distal=False, margin=margin)
+        p, c = starts.flexion_levels(cost, _params(), None, search)
+        assert float(c) == want, (margin, float(c))
+        a = np.asarray(p["angles"])
+        assert np.allclose(a[np.asarray(middle)], 0.9)
+        assert np.allclose(a[np.asarray(index)], 0.6 if margin == 0.0 else 0.0)
 
 
 def test_a_start_is_turned_about_its_wrist_where_that_lowers_the_cost():

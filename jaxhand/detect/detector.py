@@ -40,7 +40,8 @@ from jaxhand.refine.config import RefineConfig
 from jaxhand.segment import Segmenter
 from jaxhand.segment.config import SegmentConfig
 
-__all__ = ["DetectConfig", "Detection", "detect", "detections", "fit_shares", "off_silhouette"]
+__all__ = ["DetectConfig", "Detection", "detect", "detections", "fit_shares", "off_silhouette",
+           "order_candidates"]  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,6 +192,23 @@ class _Seg:
         self.flags = res.flags
 
 
+def order_candidates(cands, moves=None, moving_share: float = 0.25, near=None) -> list:
+    """The candidates to try, in order: with ``near`` ``(point, scale_mm)``, those whose palm
+    lies within ``scale_mm`` of ``point``, nearest first, whatever they move; then the others
+    by how much they move (``moves`` (K,), each one's ``motion_near``), the most first, only
+    those moving at least ``moving_share`` as much as the most moving of them (without
+    ``moves``: all, in their order)."""
+    close = []
+    if near is not None:
+        dist = np.array([np.linalg.norm(np.asarray(c.palm) - near[0]) for c in cands])
+        close = [int(i) for i in np.argsort(dist, kind="stable") if dist[i] <= near[1]]
+    rest = [i for i in range(len(cands)) if i not in close]
+    if moves is not None and rest:
+        m = np.asarray(moves, float)[rest]
+        rest = [rest[j] for j in np.argsort(-m, kind="stable") if m[j] >= moving_share * m.max()]
+    return [cands[i] for i in close + rest]
+
+
 def detect(frame, intr: Intrinsics, **kwargs) -> Detection | None:
     """Detect the hand in ``frame`` (a ``jaxhand.io.Frame``; depth in mm) seen through
     ``intr``: the best of :func:`detections` (lowest ``score``), None when no candidate gives
@@ -210,6 +228,7 @@ def detections(
     segment: SegmentConfig | None = None,
     hand_point=None,
     motion: np.ndarray | None = None,
+    near: tuple | None = None,
 ) -> list[Detection]:
     """The best pose at the most promising candidate hands of ``frame`` (each handedness
     tried), best first by their rough score (stage 1: each candidate's lowest-cost start).
@@ -219,7 +238,11 @@ def detections(
     known, replaces the candidate search by the one candidate there (re-initialisation near a
     lost pose); ``motion`` (H, W) the recording's ``candidates.motion_map`` around this frame:
     only the candidates moving at least ``moving_share`` as much as the most moving one are
-    tried, the most moving first."""
+    tried, the most moving first. ``near`` ``(point, scale_mm)``, where the hand was last seen
+    (re-initialisation while tracking): the candidates within ``scale_mm`` of ``point`` are
+    kept whatever their motion (a moving arm may move more than the hand at its end) and tried
+    nearest first, and stage 1 ranks by rough score + distance / ``scale_mm``, the prior that
+    ``recovery.LossMonitor.cost`` judges the detections by."""
     cfg = DetectConfig() if config is None else config
     limits = H.JointLimits.default() if limits is None else limits
     objective = detection_objective(cfg.objective)
@@ -236,10 +259,10 @@ def detections(
     else:
         workspace = workspace_depth(depth, intr, cfg.candidates)
         cands = hand_candidates(depth, intr, cfg.candidates, workspace=workspace)
-        if motion is not None and cands:
+        moves = None
+        if motion is not None:
             moves = np.array([motion_near(motion, depth, c.palm, intr) for c in cands])
-            order = np.argsort(-moves, kind="stable")
-            cands = [cands[k] for k in order if moves[k] >= cfg.moving_share * moves.max()]
+        cands = order_candidates(cands, moves, cfg.moving_share, near)
         if motion is not None and cfg.motion_candidate:  # tried first, not a filter's measure
             moving = motion_candidate(motion, workspace, intr)
             cands = ([moving] if moving is not None else []) + cands
@@ -259,6 +282,8 @@ def detections(
             k = int(k)
             parts = _forward(H.KinematicPose(W[k], R[k], A[k]), sh)
             rough = sum(_quality(parts, sh, pts, seg, intr))
+            if near is not None:
+                rough += float(np.linalg.norm(np.asarray(parts.centre)[0] - near[0])) / near[1]
             prepared.append((rough, cand, res, seg, pts, sh, (W, R, A)))
     prepared.sort(key=lambda item: item[0])
     found: list[Detection] = []  # stage 2: the best candidates solved

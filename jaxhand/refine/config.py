@@ -223,8 +223,10 @@ class StartSearch:
     occluded share exceeds ``reopen_occluded``), the thumb's MCP and IP alone
     (``thumb_distal``), and each finger at each level and each MCP abduction of
     ``abductions`` (rad; None: none). ``shifts_mm``: the whole-pose start is also tried moved
-    by ± each distance (mm) along each palm axis. ``shifts_mm``, ``turns`` and
-    ``fingers_together`` are off by default (measured in docs/refine_history.md)."""
+    by ± each distance (mm) along each palm axis. A digit candidate (steps 2 and 3) is kept
+    only where it lowers the objective by more than ``margin`` (0: by anything; a margin keeps
+    a near tie from flipping a digit). ``shifts_mm``, ``turns``, ``fingers_together`` and
+    ``margin`` are off by default (measured in docs/refine_history.md)."""
 
     from_previous: bool = True
     from_predicted: bool = True
@@ -237,8 +239,11 @@ class StartSearch:
     abductions: tuple[float, ...] | None = (-0.35, 0.0, 0.35)
     shifts_mm: tuple[float, ...] | None = None
     turns: tuple[float, ...] | None = None
+    margin: float = 0.0
 
     def __post_init__(self) -> None:
+        if not self.margin >= 0:
+            raise ValueError(f"StartSearch.margin must be ≥ 0, got {self.margin}")
         if self.reopen_occluded is not None:
             _share("StartSearch", "reopen_occluded", self.reopen_occluded)
         if self.shifts_mm is not None and not all(d > 0 for d in self.shifts_mm):

@@ -100,7 +100,7 @@ def refine(
         start = starts.turned(cost, start, base, search.turns)
     if search.from_previous and search.digit_starts:  # each digit from the better start
         alt = jnp.where(use_prev, from_max_sum["angles"], other["angles"])
-        start, best = starts.digit_swaps(cost, start, best, alt)
+        start, best = starts.digit_swaps(cost, start, best, alt, search.margin)
     if search.reopen:
         skip = None
         margin = cfg.data.occluder_margin_mm

@@ -53,12 +53,12 @@ def _mask(index) -> np.ndarray:
     return m
 
 
-def sequential(cost, start, best, masks, targets, allowed):
-    """Each candidate in turn, kept where it lowers the cost: candidate k is ``start`` with the
-    free angles ``masks[k]`` (K, 21) set to ``targets[k]`` (K, 21), tried where ``allowed[k]``
-    (K,). Later candidates start from what the earlier ones kept. A ``lax.scan``, so the
-    objective is compiled once for all K candidates. (start, its cost); ``best`` the cost of
-    ``start`` (None: unknown)."""
+def sequential(cost, start, best, masks, targets, allowed, margin=0.0):
+    """Each candidate in turn, kept where it lowers the cost by more than ``margin``: candidate
+    k is ``start`` with the free angles ``masks[k]`` (K, 21) set to ``targets[k]`` (K, 21),
+    tried where ``allowed[k]`` (K,). Later candidates start from what the earlier ones kept. A
+    ``lax.scan``, so the objective is compiled once for all K candidates. (start, its cost);
+    ``best`` the cost of ``start`` (None: unknown)."""
     best = cost(start) if best is None else best
 
     def step(carry, cand):
@@ -66,7 +66,7 @@ def sequential(cost, start, best, masks, targets, allowed):
         mask, target, ok = cand
         q = dict(p, angles=jnp.where(mask, target, p["angles"]))
         cq = cost(q)
-        better = (cq < c) & ok
+        better = (cq < c - margin) & ok
         return (pick(better, p, q), jnp.where(better, cq, c)), None
 
     xs = (jnp.asarray(masks), jnp.asarray(targets, jnp.float32), jnp.asarray(allowed))
@@ -131,11 +131,12 @@ def turned(cost, start, base, angles):
     return _lowest(cost, start, w=jax.vmap(one)(axes))
 
 
-def digit_swaps(cost, start, best, alt_angles):
-    """Step 2: each digit's angles from ``alt_angles`` (21,) where that lowers the cost."""
+def digit_swaps(cost, start, best, alt_angles, margin=0.0):
+    """Step 2: each digit's angles from ``alt_angles`` (21,) where that lowers the cost by
+    more than ``margin``."""
     masks = np.stack([_mask(DIGIT_FREE[d]) for d in range(5)])
     targets = jnp.broadcast_to(alt_angles, (5, 21))
-    return sequential(cost, start, best, masks, targets, np.ones(5, bool))
+    return sequential(cost, start, best, masks, targets, np.ones(5, bool), margin)
 
 
 _FINGERS = 5
@@ -149,7 +150,8 @@ def flexion_levels(cost, start, best, search, skip=None):
     the fingers together only where none is skipped) at each of ``search.levels``, then,
     with ``search.thumb_distal``, the thumb's MCP and IP alone at each level, then, with
     ``search.abductions``, each finger at each level and each of those MCP abductions at once
-    (a finger that left its data sideways, onto or past its neighbour, comes back by both)."""
+    (a finger that left its data sideways, onto or past its neighbour, comes back by both);
+    each kept where it lowers the cost by more than ``search.margin``."""
     digits, masks, targets = [], [], []
     if search.fingers_together:  # first the four fingers at each level at once (a grasp's shape)
         together = _mask(np.concatenate([flexion_index(d) for d in range(1, 5)]))
@@ -175,4 +177,5 @@ def flexion_levels(cost, start, best, search, skip=None):
     else:  # a candidate that moves a skipped digit is not tried
         skip_any = jnp.append(skip, jnp.any(skip[1:]))  # index _FINGERS: any finger skipped
         allowed = ~skip_any[np.asarray(digits)]
-    return sequential(cost, start, best, np.stack(masks), np.stack(targets), allowed)
+    return sequential(cost, start, best, np.stack(masks), np.stack(targets), allowed,
+                      search.margin)  # fmt: skip
