@@ -136,10 +136,17 @@ class LossMonitor:
         over ``near_mm`` (module doc)."""
         if self.last_good_palm is None:
             return float(detection.score)
+        from jaxhand.detect.detector import near_cost
+
         palm = np.asarray(detection.parts.centre)[0]
-        return float(
-            detection.score + np.linalg.norm(palm - self.last_good_palm) / self.config.near_mm
-        )
+        return float(detection.score) + near_cost(palm, self.near())
+
+    def near(self) -> tuple | None:
+        """(last well-fitting palm (3,) mm, ``near_mm``): where the detector looks first while
+        the hand is lost (``detect.detections``' ``near``); None before tracking starts."""
+        if self.last_good_palm is None:
+            return None
+        return self.last_good_palm, self.config.near_mm
 
     def choose(self, found):
         """The detection of lowest :meth:`cost` of ``found`` (``jaxhand.detect.Detection``

@@ -412,11 +412,9 @@ class Tracker:
         where the hand was last seen well (``jaxhand.detect.detections``): its detections."""
         from jaxhand.detect import detections
 
-        last = self.monitor.last_good_palm
-        near = None if last is None else (last, self.config.recovery.near_mm)
         return detections(frame, self.intrinsics, shape=self.shape, limits=self.limits,
                       config=self.config.detect, segment=self.config.segment,
-                      motion=self.monitor.motion(), near=near)  # fmt: skip
+                      motion=self.monitor.motion(), near=self.monitor.near())  # fmt: skip
 
     def _track_frame(self, state: HandState, frame, position: int | None):
         """:meth:`step` without the loss monitor: segmentation, device step, quality."""

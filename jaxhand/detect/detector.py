@@ -40,8 +40,8 @@ from jaxhand.refine.config import RefineConfig
 from jaxhand.segment import Segmenter
 from jaxhand.segment.config import SegmentConfig
 
-__all__ = ["DetectConfig", "Detection", "detect", "detections", "fit_shares", "off_silhouette",
-           "order_candidates"]  # fmt: skip
+__all__ = ["DetectConfig", "Detection", "detect", "detections", "fit_shares", "near_cost",
+           "off_silhouette", "order_candidates"]  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,16 +192,24 @@ class _Seg:
         self.flags = res.flags
 
 
+def near_cost(palm, near) -> float:
+    """The prior towards where the hand was last seen, ``near`` ``(point, scale_mm)``: the
+    distance (mm) of ``palm`` (3,) from ``point`` over ``scale_mm`` (a hand does not jump
+    across the scene while lost). Added to a detection's score by the detector's stage 1 and
+    by ``recovery.LossMonitor.cost``."""
+    return float(np.linalg.norm(np.asarray(palm, float) - near[0]) / near[1])
+
+
 def order_candidates(cands, moves=None, moving_share: float = 0.25, near=None) -> list:
     """The candidates to try, in order: with ``near`` ``(point, scale_mm)``, those whose palm
-    lies within ``scale_mm`` of ``point``, nearest first, whatever they move; then the others
-    by how much they move (``moves`` (K,), each one's ``motion_near``), the most first, only
-    those moving at least ``moving_share`` as much as the most moving of them (without
-    ``moves``: all, in their order)."""
+    lies within ``scale_mm`` of ``point`` (:func:`near_cost` ≤ 1), nearest first, whatever they
+    move; then the others by how much they move (``moves`` (K,), each one's ``motion_near``),
+    the most first, only those moving at least ``moving_share`` as much as the most moving of
+    them (without ``moves``: all, in their order)."""
     close = []
     if near is not None:
-        dist = np.array([np.linalg.norm(np.asarray(c.palm) - near[0]) for c in cands])
-        close = [int(i) for i in np.argsort(dist, kind="stable") if dist[i] <= near[1]]
+        cost = np.array([near_cost(c.palm, near) for c in cands])
+        close = [int(i) for i in np.argsort(cost, kind="stable") if cost[i] <= 1.0]
     rest = [i for i in range(len(cands)) if i not in close]
     if moves is not None and rest:
         m = np.asarray(moves, float)[rest]
@@ -241,7 +249,7 @@ def detections(
     tried, the most moving first. ``near`` ``(point, scale_mm)``, where the hand was last seen
     (re-initialisation while tracking): the candidates within ``scale_mm`` of ``point`` are
     kept whatever their motion (a moving arm may move more than the hand at its end) and tried
-    nearest first, and stage 1 ranks by rough score + distance / ``scale_mm``, the prior that
+    nearest first, and stage 1 ranks by rough score + :func:`near_cost`, the prior that
     ``recovery.LossMonitor.cost`` judges the detections by."""
     cfg = DetectConfig() if config is None else config
     limits = H.JointLimits.default() if limits is None else limits
@@ -283,7 +291,7 @@ def detections(
             parts = _forward(H.KinematicPose(W[k], R[k], A[k]), sh)
             rough = sum(_quality(parts, sh, pts, seg, intr))
             if near is not None:
-                rough += float(np.linalg.norm(np.asarray(parts.centre)[0] - near[0])) / near[1]
+                rough += near_cost(np.asarray(parts.centre)[0], near)
             prepared.append((rough, cand, res, seg, pts, sh, (W, R, A)))
     prepared.sort(key=lambda item: item[0])
     found: list[Detection] = []  # stage 2: the best candidates solved
