@@ -32,7 +32,7 @@ def np_quadric_solid(v, x0, Rm, inv_r2, half_length):
     b = v @ A @ x0
     c = x0 @ A @ x0 - 1.0
     best = np.full(len(v), np.inf)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         disc = (b / a) ** 2 - c / a
         t = b / a - np.sqrt(disc)
         ok = (a > 0) & (disc >= 0)
